@@ -1,0 +1,35 @@
+# Two set-up commands (README): `make demo` runs the main job, `make test` runs the tests.
+# Each creates .venv on first use from requirements.txt and installs the five packages editable.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+PACKAGES := cnc_interpolator axis_servo drive_plant_sim contour_monitor cnc_bringup
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+
+.PHONY: demo test lint venv clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt $(foreach p,$(PACKAGES),src/$(p)/setup.py)
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -r requirements.txt
+	$(BIN)/pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e src/$(p))
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/cnc design --axis x --plot out/design
+	$(BIN)/cnc design --axis y --plot out/design
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+clean:
+	rm -rf $(VENV) out ros_ws/build ros_ws/install ros_ws/log

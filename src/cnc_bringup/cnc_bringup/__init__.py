@@ -1,0 +1,1 @@
+"""Configuration, launch files, graph runner and the cnc command line of the CNC feed-drive emulator."""

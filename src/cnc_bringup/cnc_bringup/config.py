@@ -1,0 +1,387 @@
+"""Machine and controller configuration: one YAML file, validated field by field.
+
+The schema below is the single description of every key: its type, unit, allowed range and meaning.
+Loading rejects wrong types, missing and unknown keys, and values outside physical range with a
+:class:`ConfigError` that names the file, the line, the key and the allowed range. Nothing here imports
+rclpy; the nodes build their parameter descriptors from the same schema.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from axis_servo.axis_model import AxisModelParameters
+from axis_servo.design import ServoDesignSettings
+
+
+class ConfigError(ValueError):
+    """A configuration file is unusable. ``str()`` is a one-line message naming file, line and key."""
+
+    def __init__(self, path: str, line: int | None, key: str, message: str) -> None:
+        self.path, self.line, self.key, self.message = path, line, key, message
+        where = f"{path}:{line}" if line is not None else path
+        super().__init__(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One scalar configuration key."""
+
+    kind: type  # float, int or bool
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_inclusive: bool = True
+    high_inclusive: bool = True
+
+    def range_text(self) -> str:
+        if self.kind is bool:
+            return "true or false"
+        lo = "(-inf" if self.low is None else ("[" if self.low_inclusive else "(") + _fmt(self.low)
+        hi = "+inf)" if self.high is None else _fmt(self.high) + ("]" if self.high_inclusive else ")")
+        return f"{self.kind.__name__} in {lo}, {hi}"
+
+    def check(self, value: Any) -> str | None:
+        """An error message, or None when ``value`` is acceptable."""
+        if self.kind is bool:
+            return None if isinstance(value, bool) else f"expected true or false, got {_show(value)}"
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return f"expected {self.kind.__name__}, got {_show(value)} (allowed: {self.range_text()})"
+        if self.kind is int and not isinstance(value, int):
+            return f"expected an integer, got {_show(value)} (allowed: {self.range_text()})"
+        if not math.isfinite(value):
+            return f"{value} is not finite (allowed: {self.range_text()})"
+        too_low = self.low is not None and (value < self.low if self.low_inclusive else value <= self.low)
+        too_high = self.high is not None and (
+            value > self.high if self.high_inclusive else value >= self.high
+        )
+        if too_low or too_high:
+            return f"{_fmt(value)} is out of range (allowed: {self.range_text()})"
+        return None
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def _show(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    return repr(value)
+
+
+_POSITIVE = {"low": 0.0, "low_inclusive": False}
+
+FRICTION_SCHEMA: dict[str, Field] = {
+    "static_positive_nm": Field(float, "T+stat, static friction for positive velocity (N·m)", low=0.0),
+    "static_negative_nm": Field(float, "T-stat, static friction for negative velocity (N·m, ≤ 0)", high=0.0),
+    "stribeck_velocity_positive_rad_s": Field(float, "Ω1+, Stribeck velocity (rad/s)", **_POSITIVE),
+    "stribeck_velocity_negative_rad_s": Field(
+        float, "Ω1-, Stribeck velocity (rad/s, negative as printed)", high=0.0, high_inclusive=False
+    ),
+    "coulomb_positive_nm": Field(float, "T+coul, Coulomb friction for positive velocity (N·m)", low=0.0),
+    "coulomb_negative_nm": Field(
+        float, "T-coul, Coulomb friction for negative velocity (N·m, ≤ 0)", high=0.0
+    ),
+    "coulomb_velocity_positive_rad_s": Field(float, "Ω2+, Coulomb rise velocity (rad/s)", **_POSITIVE),
+    "coulomb_velocity_negative_rad_s": Field(
+        float, "Ω2-, Coulomb rise velocity (rad/s, negative as printed)", high=0.0, high_inclusive=False
+    ),
+}
+
+AXIS_SCHEMA: dict[str, Field | dict] = {
+    "amplifier_gain_a_per_v": Field(float, "Ka, amplifier gain (A/V)", high=1e3, **_POSITIVE),
+    "torque_constant_nm_per_a": Field(float, "Kt, motor torque constant (N·m/A)", high=1e2, **_POSITIVE),
+    "inertia_kg_m2": Field(float, "J, equivalent inertia at the motor (kg·m²)", high=1e2, **_POSITIVE),
+    "viscous_friction_nm_s_per_rad": Field(float, "B, viscous friction (N·m·s/rad)", low=0.0, high=1e2),
+    "screw_pitch_mm": Field(float, "ball-screw lead (mm/rev)", high=1e3, **_POSITIVE),
+    "encoder_counts_per_rev": Field(
+        int, "encoder resolution (counts per motor revolution)", low=1, high=2**32
+    ),
+    "dac_bits": Field(int, "DAC resolution (bits)", low=1, high=32),
+    "dac_range_v": Field(float, "DAC output range ±V (saturation)", high=1e3, **_POSITIVE),
+    "current_limit_a": Field(float, "amplifier current limit (A)", high=1e4, **_POSITIVE),
+    "tachometer_noise_variance_rad2_s2": Field(
+        float, "tachometer noise variance ((rad/s)²)", low=0.0, high=1e4
+    ),
+    "friction": FRICTION_SCHEMA,
+    "friction_compensation_alpha": Field(
+        float, "α of Eq. 33, share of the friction model fed forward", 0.0, 2.0
+    ),
+}
+
+KALMAN_SCHEMA: dict[str, Field] = {
+    "dac_noise_variance_v2": Field(float, "Rũ, DAC quantisation variance (V²)", **_POSITIVE),
+    "disturbance_variance_v2": Field(float, "Rwd, disturbance perturbation variance (V²)", **_POSITIVE),
+    "encoder_noise_variance_mm2": Field(float, "Rx̃, encoder quantisation variance (mm²)", **_POSITIVE),
+    "tachometer_noise_variance_rad2_s2": Field(
+        float, "Rw̃, tachometer noise variance ((rad/s)²)", **_POSITIVE
+    ),
+}
+
+CONTROLLER_SCHEMA: dict[str, Field | dict] = {
+    "bandwidth_hz": Field(float, "fc, closed-loop bandwidth of the pole placement (Hz)", **_POSITIVE),
+    "damping_ratio": Field(
+        float, "ζc, closed-loop damping", 0.0, 1.0, low_inclusive=False, high_inclusive=False
+    ),
+    "kalman": KALMAN_SCHEMA,
+    "disturbance_cancellation": Field(bool, "DC: feed the disturbance estimate back (Eq. 6)"),
+    "zpetc": Field(bool, "cascade the ZPETC in the reference channel (Eq. 29)"),
+    "friction_feedforward": Field(bool, "FFRIC: friction feedforward (Eq. 33)"),
+    "friction_deadband_rad_s": Field(
+        float, "Ωr, reference-velocity deadband of Eq. 33 (rad/s)", low=0.0, high=1e3
+    ),
+    "zpetc_zero_damping_threshold": Field(
+        float, "zeros of G11 damped less than this are not cancelled by the ZPETC", 0.0, 1.0
+    ),
+}
+
+TRAJECTORY_SCHEMA: dict[str, Field] = {
+    "feed_mm_s": Field(float, "F, maximum feed (mm/s)", high=1e5, **_POSITIVE),
+    "acceleration_mm_s2": Field(float, "A, maximum tangential acceleration (mm/s²)", high=1e7, **_POSITIVE),
+    "jerk_mm_s3": Field(float, "J, maximum tangential jerk (mm/s³)", high=1e10, **_POSITIVE),
+    "corner_stop_angle_deg": Field(float, "joins turning more than this come to rest (degrees)", 0.0, 180.0),
+}
+
+TOP_SCHEMA: dict[str, Any] = {
+    "sample_period_s": Field(float, "Ts, servo and interpolation period (s)", high=1.0, **_POSITIVE),
+    "axes": "axes",  # a mapping of axis name -> AXIS_SCHEMA, handled specially
+    "controller": CONTROLLER_SCHEMA,
+    "trajectory": TRAJECTORY_SCHEMA,
+}
+
+
+@dataclass(frozen=True)
+class MachineConfig:
+    """A validated configuration. ``raw`` keeps the nested values as loaded (for the nodes' parameters)."""
+
+    path: str
+    raw: dict[str, Any]
+
+    @property
+    def sample_period_s(self) -> float:
+        return float(self.raw["sample_period_s"])
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        return tuple(self.raw["axes"])
+
+    def axis(self, name: str) -> dict[str, Any]:
+        try:
+            return self.raw["axes"][name]
+        except KeyError:
+            raise ConfigError(
+                self.path, None, "axes", f"no axis {name!r} (has: {', '.join(self.axis_names)})"
+            ) from None
+
+    @property
+    def controller(self) -> dict[str, Any]:
+        return self.raw["controller"]
+
+    @property
+    def trajectory(self) -> dict[str, Any]:
+        return self.raw["trajectory"]
+
+    def axis_model_parameters(self, name: str) -> AxisModelParameters:
+        """The controller's model of axis ``name`` (Eq. 2 inputs)."""
+        a = self.axis(name)
+        return AxisModelParameters(
+            amplifier_gain_a_per_v=float(a["amplifier_gain_a_per_v"]),
+            torque_constant_nm_per_a=float(a["torque_constant_nm_per_a"]),
+            inertia_kg_m2=float(a["inertia_kg_m2"]),
+            viscous_friction_nm_s_per_rad=float(a["viscous_friction_nm_s_per_rad"]),
+            screw_pitch_mm=float(a["screw_pitch_mm"]),
+        )
+
+    def servo_design_settings(self) -> ServoDesignSettings:
+        c, k = self.controller, self.controller["kalman"]
+        return ServoDesignSettings(
+            sample_period_s=self.sample_period_s,
+            bandwidth_hz=float(c["bandwidth_hz"]),
+            damping_ratio=float(c["damping_ratio"]),
+            dac_noise_variance_v2=float(k["dac_noise_variance_v2"]),
+            disturbance_variance_v2=float(k["disturbance_variance_v2"]),
+            encoder_noise_variance_mm2=float(k["encoder_noise_variance_mm2"]),
+            tachometer_noise_variance_rad2_s2=float(k["tachometer_noise_variance_rad2_s2"]),
+            zpetc_zero_damping_threshold=float(c["zpetc_zero_damping_threshold"]),
+        )
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads YAML 1.2 floats such as ``1e-3`` (YAML 1.1 wants ``1.0e-3``)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def default_config_path() -> Path:
+    """The shipped configuration: the source tree's copy, else the installed share directory."""
+    source = Path(__file__).resolve().parents[1] / "config" / "machine.yaml"
+    if source.is_file():
+        return source
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory("cnc_bringup")) / "config" / "machine.yaml"
+
+
+def load_config(path: str | Path | None = None) -> MachineConfig:
+    """Load and validate a configuration file (the shipped one when ``path`` is None)."""
+    path = Path(path) if path is not None else default_config_path()
+    name = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(name, None, "", "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(name, None, "", f"cannot read: {exc}") from None
+    return parse_config(text, name)
+
+
+def parse_config(text: str, name: str = "<string>") -> MachineConfig:
+    """Validate YAML text; ``name`` is used in error messages."""
+    try:
+        root = yaml.compose(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(name, line, "", f"not valid YAML: {problem}") from None
+    if root is None:
+        raise ConfigError(
+            name, None, "", "file is empty (expected a mapping with keys: " + ", ".join(TOP_SCHEMA) + ")"
+        )
+    raw = _check_mapping(root, TOP_SCHEMA, name, "")
+    _check_cross_fields(raw, root, name)
+    return MachineConfig(path=name, raw=raw)
+
+
+def _line(node: yaml.Node) -> int:
+    return node.start_mark.line + 1
+
+
+def _node_value(node: yaml.Node) -> Any:
+    return yaml.constructor.SafeConstructor().construct_object(node, deep=True)
+
+
+def _check_mapping(node: yaml.Node, schema: Mapping[str, Any], name: str, prefix: str) -> dict[str, Any]:
+    where = prefix.rstrip(".") or "(top level)"
+    if not isinstance(node, yaml.MappingNode):
+        raise ConfigError(
+            name,
+            _line(node),
+            where,
+            f"expected a mapping with keys {', '.join(schema)}, got {_show(_node_value(node))}",
+        )
+    out: dict[str, Any] = {}
+    for key_node, value_node in node.value:
+        key = _node_value(key_node)
+        full = f"{prefix}{key}"
+        if not isinstance(key, str) or key not in schema:
+            raise ConfigError(name, _line(key_node), full, f"unknown key (allowed here: {', '.join(schema)})")
+        if key in out:
+            raise ConfigError(name, _line(key_node), full, "key given twice")
+        spec = schema[key]
+        if spec == "axes":
+            out[key] = _check_axes(value_node, name, full)
+        elif isinstance(spec, dict):
+            out[key] = _check_mapping(value_node, spec, name, full + ".")
+        else:
+            if not isinstance(value_node, yaml.ScalarNode):
+                raise ConfigError(
+                    name,
+                    _line(value_node),
+                    full,
+                    f"expected a single value ({spec.range_text()}), got {_show(_node_value(value_node))}",
+                )
+            value = _node_value(value_node)
+            problem = spec.check(value)
+            if problem:
+                raise ConfigError(name, _line(value_node), full, problem)
+            out[key] = float(value) if spec.kind is float else value
+    missing = [k for k in schema if k not in out]
+    if missing:
+        line = node.end_mark.line + 1 if node.value else _line(node)
+        spec = schema[missing[0]]
+        hint = spec.range_text() if isinstance(spec, Field) else "a mapping"
+        raise ConfigError(
+            name, line if prefix else None, f"{prefix}{missing[0]}", f"missing (expected {hint})"
+        )
+    return out
+
+
+def _check_axes(node: yaml.Node, name: str, key: str) -> dict[str, Any]:
+    if not isinstance(node, yaml.MappingNode) or not node.value:
+        raise ConfigError(
+            name, _line(node), key, "expected a mapping of axis names (x, y, ...) to axis parameters"
+        )
+    out: dict[str, Any] = {}
+    for key_node, value_node in node.value:
+        axis = _node_value(key_node)
+        if not (isinstance(axis, str) and len(axis) == 1 and axis.isalpha() and axis.islower()):
+            raise ConfigError(
+                name,
+                _line(key_node),
+                f"{key}.{axis}",
+                "axis names are single lowercase letters (x, y, z, ...)",
+            )
+        if axis in out:
+            raise ConfigError(name, _line(key_node), f"{key}.{axis}", "axis given twice")
+        out[axis] = _check_mapping(value_node, AXIS_SCHEMA, name, f"{key}.{axis}.")
+    return out
+
+
+def _find_line(root: yaml.Node, dotted: str) -> int | None:
+    node = root
+    for part in dotted.split("."):
+        if not isinstance(node, yaml.MappingNode):
+            return None
+        for k, v in node.value:
+            if _node_value(k) == part:
+                node = v
+                break
+        else:
+            return None
+    return _line(node)
+
+
+def _check_cross_fields(raw: dict[str, Any], root: yaml.Node, name: str) -> None:
+    Ts = raw["sample_period_s"]
+    nyquist = 0.5 / Ts
+    fc = raw["controller"]["bandwidth_hz"]
+    if fc >= nyquist:
+        key = "controller.bandwidth_hz"
+        raise ConfigError(
+            name,
+            _find_line(root, key),
+            key,
+            f"{fc:g} Hz is at or above the Nyquist limit {nyquist:g} Hz (allowed: float in (0, {nyquist:g}))",
+        )
+    for axis, a in raw["axes"].items():
+        f = a["friction"]
+        for side in ("positive", "negative"):
+            stat, coul = abs(f[f"static_{side}_nm"]), abs(f[f"coulomb_{side}_nm"])
+            if coul > stat:
+                key = f"axes.{axis}.friction.coulomb_{side}_nm"
+                raise ConfigError(
+                    name,
+                    _find_line(root, key),
+                    key,
+                    f"|Coulomb friction| {coul:g} exceeds |static friction| {stat:g} N·m "
+                    "(allowed: |coulomb| ≤ |static|)",
+                )

@@ -1,0 +1,72 @@
+# The machine of Erkorkmaz & Altintas (2001), Part III, and its controller.
+#
+# Physical parameters are those behind the matrices printed before Eq. 5 (Part II identification):
+# amplifier gain Ka and torque constant Kt as printed in Section 4; inertia J and viscous friction B
+# recovered from Eq. 2's printed Ad and Bd (see README, "Where the numbers come from").
+# Units are in the key names. Loading validates every field (cnc_bringup/config.py).
+
+sample_period_s: 0.001                      # Ts, servo and interpolation period
+
+axes:
+  x:
+    amplifier_gain_a_per_v: 6.4898          # Ka (Section 4)
+    torque_constant_nm_per_a: 0.4769        # Kt (Section 4)
+    inertia_kg_m2: 0.007650                 # J, from Eq. 2: Ad[1,1] = 0.995813, Bd[1] = 0.403726
+    viscous_friction_nm_s_per_rad: 0.0321   # B = Tvisc of Eq. 32
+    screw_pitch_mm: 10.0                    # rg = pitch / 2π mm/rad
+    encoder_counts_per_rev: 4096            # 2.441 µm per count
+    dac_bits: 16
+    dac_range_v: 10.0                       # DAC and amplifier input saturate at ±10 V
+    current_limit_a: 50.0                   # not identified in the paper; above the ~30 A the paths need
+    tachometer_noise_variance_rad2_s2: 0.05
+    friction:                               # Eq. 32, parameters of Section 4
+      static_positive_nm: 3.647             # T+stat
+      static_negative_nm: -2.702            # T-stat
+      stribeck_velocity_positive_rad_s: 2.0   # Ω1+
+      stribeck_velocity_negative_rad_s: -2.0  # Ω1-
+      coulomb_positive_nm: 2.205            # T+coul
+      coulomb_negative_nm: -1.656           # T-coul
+      coulomb_velocity_positive_rad_s: 2.0    # Ω2+
+      coulomb_velocity_negative_rad_s: -2.0   # Ω2-
+    friction_compensation_alpha: 0.6        # α of Eq. 33
+  y:
+    amplifier_gain_a_per_v: 7.5768
+    torque_constant_nm_per_a: 0.4769
+    inertia_kg_m2: 0.00979005               # from Eq. 2: Ad[1,1] = 0.997073, Bd[1] = 0.368546
+    viscous_friction_nm_s_per_rad: 0.0287
+    screw_pitch_mm: 10.0
+    encoder_counts_per_rev: 4096
+    dac_bits: 16
+    dac_range_v: 10.0
+    current_limit_a: 50.0
+    tachometer_noise_variance_rad2_s2: 0.05
+    friction:
+      static_positive_nm: 3.652
+      static_negative_nm: -3.218
+      stribeck_velocity_positive_rad_s: 4.1
+      stribeck_velocity_negative_rad_s: -3.6
+      coulomb_positive_nm: 3.058
+      coulomb_negative_nm: -2.739
+      coulomb_velocity_positive_rad_s: 5.4
+      coulomb_velocity_negative_rad_s: -4.2
+    friction_compensation_alpha: 0.7
+
+controller:
+  bandwidth_hz: 30.0                        # fc of Eq. 7
+  damping_ratio: 0.7                        # ζc of Eq. 7
+  kalman:                                   # Eq. 4 covariances (Rw = diag(Ru, Rwd), Rv = diag(Rx, Rw~))
+    dac_noise_variance_v2: 7.7610e-9        # Ru~: 16-bit DAC over ±10 V, q²/12
+    disturbance_variance_v2: 0.01           # Rwd: the one tuned value ("activeness" of the filter)
+    encoder_noise_variance_mm2: 4.9671e-7   # Rx~: one encoder count, q²/12
+    tachometer_noise_variance_rad2_s2: 0.05 # Rw~
+  disturbance_cancellation: true            # DC: the d^ term of Eq. 6
+  zpetc: true                               # Eqs. 28-31 in the reference channel
+  friction_feedforward: true                # FFRIC: Eq. 33
+  friction_deadband_rad_s: 1.0e-3           # Ωr of Eq. 33
+  zpetc_zero_damping_threshold: 0.5         # zeros whose equivalent damping is below this go to B-
+
+trajectory:                                 # Section 5 feed profile limits
+  feed_mm_s: 170.0
+  acceleration_mm_s2: 2000.0
+  jerk_mm_s3: 50000.0
+  corner_stop_angle_deg: 5.0                # joins turning more than this come to rest

@@ -1,0 +1,3 @@
+"""Feed-drive plant emulation: DAC, amplifier, motor, ball screw, Stribeck friction, encoder and
+tachometer.
+"""
