@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
 from axis_servo.axis_model import AxisModelParameters
 from axis_servo.design import ServoDesignSettings
 

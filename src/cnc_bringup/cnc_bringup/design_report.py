@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from axis_servo.design import ServoDesign, design_servo
 from axis_servo.frequency_response import discrete_response
 from axis_servo.kalman import pole_natural_frequency_damping
