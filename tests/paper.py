@@ -68,3 +68,10 @@ DISTURBANCE_PPC_DC_PEAK_HZ = 30.0
 ENCODER_COUNT_UM = 2.441
 ENCODER_VARIANCE_MM2 = 4.9671e-7
 DAC_VARIANCE_V2 = 7.7610e-9
+
+# Table 2, a few entries (max, rms in µm) to check the package's full transcription against.
+TABLE2_SPOT_CHECKS = {
+    ("circle", "ppc", False, "contour"): (43.33, 21.32),
+    ("diamond", "ppc+dc", False, "tracking_y"): (62.93, 25.40),
+    ("diamond", "zpetc+ppc+dc+ffric", True, "tracking_x"): (12.99, 3.37),
+}

@@ -10,6 +10,8 @@ import json
 import sys
 from pathlib import Path
 
+from cnc_interpolator.gcode import GCodeError
+
 from .config import ConfigError, load_config
 
 
@@ -40,12 +42,87 @@ def _run_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_sim(sub: argparse._SubParsersAction) -> None:
+    from axis_servo.controller import STRATEGY_NAMES
+
+    p = sub.add_parser("sim", help="run a program through the in-process engine (no middleware)")
+    p.add_argument("--path", default="circle", help="circle, diamond, or a G-code file (.ngc)")
+    p.add_argument(
+        "--strategy", default=None, choices=STRATEGY_NAMES, help="default: the configuration's switches"
+    )
+    p.add_argument("--cutting", action="store_true", help="apply the Section 5.2 milling force")
+    p.add_argument("--seed", type=int, default=0, help="seed of the plant's random generator")
+    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the run's figures here")
+    p.set_defaults(run=_run_sim)
+
+
+def _strategy_or_default(args: argparse.Namespace, config) -> str:
+    if args.strategy is not None:
+        return args.strategy
+    try:
+        return config.default_strategy().name
+    except ValueError as exc:
+        raise ConfigError(config.path, None, "controller", str(exc)) from None
+
+
+def _run_sim(args: argparse.Namespace) -> int:
+    from .engine import Engine
+    from .reports import format_run
+
+    config = load_config(args.config)
+    engine = Engine(
+        config, args.path, _strategy_or_default(args, config), seed=args.seed, cutting=args.cutting
+    )
+    result = engine.run()
+    summary = result.summary()
+    print(json.dumps(summary) if args.json else format_run(summary))
+    if args.plot is not None:
+        from .plots import write_run_plots
+
+        for path in write_run_plots(result, args.plot):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _add_compare(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("compare", help="every row of Table 2, emulated, beside the paper's measurements")
+    p.add_argument("--seeds", type=int, default=5, help="runs per row (seeds 0..N-1); medians are reported")
+    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write every run's figures here")
+    p.set_defaults(run=_run_compare)
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from .reports import compare_table2, format_comparison
+
+    config = load_config(args.config)
+    if args.seeds < 1:
+        print("cnc compare: --seeds must be at least 1", file=sys.stderr)
+        return 2
+    rows, results = compare_table2(config, seeds=range(args.seeds))
+    print(
+        json.dumps({"seeds": list(range(args.seeds)), "rows": rows}) if args.json else format_comparison(rows)
+    )
+    if args.plot is not None:
+        from .plots import write_run_plots
+
+        for result in results:
+            for path in write_run_plots(result, args.plot):
+                print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cnc", description="CNC feed-drive emulator (Erkorkmaz & Altintas 2001)"
     )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_design(sub)
+    _add_sim(sub)
+    _add_compare(sub)
     return parser
 
 
@@ -56,6 +133,14 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"cnc {args.command}: configuration error: {exc}", file=sys.stderr)
         return 2
+    except GCodeError as exc:
+        print(f"cnc {args.command}: G-code error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"cnc {args.command}: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
 
 
 if __name__ == "__main__":

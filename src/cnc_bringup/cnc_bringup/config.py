@@ -18,7 +18,12 @@ from typing import Any
 import yaml
 
 from axis_servo.axis_model import AxisModelParameters
+from axis_servo.controller import ControlStrategy, FrictionFeedforward
 from axis_servo.design import ServoDesignSettings
+from cnc_interpolator.interpolator import InterpolatorSettings
+from drive_plant_sim.cutting import CuttingParameters, immersion_angles_rad
+from drive_plant_sim.drive import DriveParameters
+from drive_plant_sim.friction import FrictionParameters
 
 
 class ConfigError(ValueError):
@@ -44,6 +49,8 @@ class Field:
     def range_text(self) -> str:
         if self.kind is bool:
             return "true or false"
+        if self.kind is str:
+            return "a string"
         lo = "(-inf" if self.low is None else ("[" if self.low_inclusive else "(") + _fmt(self.low)
         hi = "+inf)" if self.high is None else _fmt(self.high) + ("]" if self.high_inclusive else ")")
         return f"{self.kind.__name__} in {lo}, {hi}"
@@ -52,6 +59,8 @@ class Field:
         """An error message, or None when ``value`` is acceptable."""
         if self.kind is bool:
             return None if isinstance(value, bool) else f"expected true or false, got {_show(value)}"
+        if self.kind is str:
+            return None if isinstance(value, str) and value else f"expected a string, got {_show(value)}"
         if isinstance(value, bool) or not isinstance(value, int | float):
             return f"expected {self.kind.__name__}, got {_show(value)} (allowed: {self.range_text()})"
         if self.kind is int and not isinstance(value, int):
@@ -156,11 +165,38 @@ TRAJECTORY_SCHEMA: dict[str, Field] = {
     "corner_stop_angle_deg": Field(float, "joins turning more than this come to rest (degrees)", 0.0, 180.0),
 }
 
+CUTTING_SCHEMA: dict[str, Field] = {
+    "material": Field(str, "workpiece material (a label for reports)"),
+    "tangential_cutting_coefficient_n_mm2": Field(float, "Ktc (N/mm²)", low=0.0, high=1e5),
+    "radial_cutting_coefficient_n_mm2": Field(float, "Krc (N/mm²)", low=0.0, high=1e5),
+    "tangential_edge_coefficient_n_mm": Field(float, "Kte (N/mm)", low=0.0, high=1e4),
+    "radial_edge_coefficient_n_mm": Field(float, "Kre (N/mm)", low=0.0, high=1e4),
+    "axial_depth_mm": Field(float, "axial depth of cut (mm)", low=0.0, high=1e3),
+    "cutter_diameter_mm": Field(float, "cutter diameter (mm)", high=1e3, **_POSITIVE),
+    "flutes": Field(int, "number of teeth", low=1, high=64),
+    "spindle_speed_rpm": Field(float, "spindle speed (rev/min)", high=1e6, **_POSITIVE),
+    "radial_immersion": Field(
+        float, "radial depth of cut over diameter (1 = slotting)", 0.0, 1.0, low_inclusive=False
+    ),
+}
+
+SIMULATION_SCHEMA: dict[str, Field] = {
+    "dwell_before_s": Field(float, "rest at the start point before the motion (s)", 0.0, 60.0),
+    "record_before_s": Field(float, "the part of dwell_before_s inside Table 2's window (s)", 0.0, 60.0),
+    "dwell_after_s": Field(float, "rest at the end point after the motion (s)", 0.0, 60.0),
+    "initial_offset_mm": Field(
+        float, "initial table offset short of the start point, each axis (mm)", -10.0, 10.0
+    ),
+    "plant_substeps": Field(int, "plant integration sub-steps per servo period", low=1, high=1000),
+}
+
 TOP_SCHEMA: dict[str, Any] = {
     "sample_period_s": Field(float, "Ts, servo and interpolation period (s)", high=1.0, **_POSITIVE),
     "axes": "axes",  # a mapping of axis name -> AXIS_SCHEMA, handled specially
     "controller": CONTROLLER_SCHEMA,
     "trajectory": TRAJECTORY_SCHEMA,
+    "cutting": CUTTING_SCHEMA,
+    "simulation": SIMULATION_SCHEMA,
 }
 
 
@@ -194,6 +230,64 @@ class MachineConfig:
     @property
     def trajectory(self) -> dict[str, Any]:
         return self.raw["trajectory"]
+
+    @property
+    def simulation(self) -> dict[str, Any]:
+        return self.raw["simulation"]
+
+    def drive_parameters(self, name: str) -> DriveParameters:
+        """The plant's (true) parameters of axis ``name``."""
+        return DriveParameters.from_mapping(self.axis(name))
+
+    def friction_feedforward(self, name: str) -> FrictionFeedforward:
+        """Eq. 33 for axis ``name``: its friction model, α and the deadband Ωr."""
+        a = self.axis(name)
+        return FrictionFeedforward(
+            friction=FrictionParameters.from_mapping(a["friction"]),
+            alpha=float(a["friction_compensation_alpha"]),
+            deadband_rad_s=float(self.controller["friction_deadband_rad_s"]),
+            volts_to_torque_nm_per_v=float(a["amplifier_gain_a_per_v"])
+            * float(a["torque_constant_nm_per_a"]),
+        )
+
+    def default_strategy(self) -> ControlStrategy:
+        """The strategy the controller switches of the file select."""
+        c = self.controller
+        return ControlStrategy(
+            disturbance_cancellation=bool(c["disturbance_cancellation"]),
+            zpetc=bool(c["zpetc"]),
+            friction_feedforward=bool(c["friction_feedforward"]),
+        )
+
+    def cutting_parameters(self) -> CuttingParameters:
+        """The Section 5.2 milling process, with the immersion turned into entry and exit angles."""
+        c = self.raw["cutting"]
+        diameter = float(c["cutter_diameter_mm"])
+        entry, exit_ = immersion_angles_rad(c["radial_immersion"] * diameter, diameter, down_milling=True)
+        return CuttingParameters(
+            tangential_cutting_coefficient_n_mm2=c["tangential_cutting_coefficient_n_mm2"],
+            radial_cutting_coefficient_n_mm2=c["radial_cutting_coefficient_n_mm2"],
+            tangential_edge_coefficient_n_mm=c["tangential_edge_coefficient_n_mm"],
+            radial_edge_coefficient_n_mm=c["radial_edge_coefficient_n_mm"],
+            axial_depth_mm=c["axial_depth_mm"],
+            cutter_diameter_mm=c["cutter_diameter_mm"],
+            flutes=c["flutes"],
+            spindle_speed_rpm=c["spindle_speed_rpm"],
+            start_angle_rad=entry,
+            exit_angle_rad=exit_,
+        )
+
+    def interpolator_settings(self) -> InterpolatorSettings:
+        t, s = self.trajectory, self.simulation
+        return InterpolatorSettings(
+            sample_period_s=self.sample_period_s,
+            feed_mm_s=t["feed_mm_s"],
+            acceleration_mm_s2=t["acceleration_mm_s2"],
+            jerk_mm_s3=t["jerk_mm_s3"],
+            corner_stop_angle_deg=t["corner_stop_angle_deg"],
+            dwell_before_s=s["dwell_before_s"],
+            dwell_after_s=s["dwell_after_s"],
+        )
 
     def axis_model_parameters(self, name: str) -> AxisModelParameters:
         """The controller's model of axis ``name`` (Eq. 2 inputs)."""
@@ -364,6 +458,16 @@ def _find_line(root: yaml.Node, dotted: str) -> int | None:
 def _check_cross_fields(raw: dict[str, Any], root: yaml.Node, name: str) -> None:
     Ts = raw["sample_period_s"]
     nyquist = 0.5 / Ts
+    sim = raw["simulation"]
+    if sim["record_before_s"] > sim["dwell_before_s"]:
+        key = "simulation.record_before_s"
+        raise ConfigError(
+            name,
+            _find_line(root, key),
+            key,
+            f"{sim['record_before_s']:g} s exceeds dwell_before_s {sim['dwell_before_s']:g} s "
+            "(allowed: float in [0, dwell_before_s])",
+        )
     fc = raw["controller"]["bandwidth_hz"]
     if fc >= nyquist:
         key = "controller.bandwidth_hz"

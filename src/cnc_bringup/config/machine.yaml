@@ -70,3 +70,27 @@ trajectory:                                 # Section 5 feed profile limits
   acceleration_mm_s2: 2000.0
   jerk_mm_s3: 50000.0
   corner_stop_angle_deg: 5.0                # joins turning more than this come to rest
+
+cutting:                                    # Section 5.2 machining test; used by `--cutting`
+  material: Al 7075
+  tangential_cutting_coefficient_n_mm2: 796.0   # Ktc (mechanistic model, see drive_plant_sim/cutting.py)
+  radial_cutting_coefficient_n_mm2: 168.0       # Krc
+  tangential_edge_coefficient_n_mm: 27.7        # Kte
+  radial_edge_coefficient_n_mm: 30.8            # Kre
+  axial_depth_mm: 2.0
+  cutter_diameter_mm: 25.4
+  flutes: 2
+  spindle_speed_rpm: 14000.0
+  radial_immersion: 1.0                     # radial depth / diameter; not printed in the paper: slotting
+
+simulation:
+  # Table 2's RMS values include the rests around the motion: over the motion alone, the emulated PPC+DC
+  # tracking RMS exceeds the paper's by 1.23-1.38x on both axes and paths, which a log of about 2.7 s with
+  # the axes at rest before and after accounts for (README, "Table 2"). Fig. 3 puts the motion start near
+  # 0.38 s into the log (quadrants at 0.76, 1.08 and 1.40 s).
+  dwell_before_s: 0.88                      # rest at the start point before the motion
+  record_before_s: 0.38                     # of which the last this much is in Table 2's window
+  dwell_after_s: 0.9                        # rest at the end point after the motion, all in the window
+  initial_offset_mm: 0.012                  # the table starts this far short of the start point on each
+                                            # axis, as a previous positioning move left it (Fig. 3a: 12 µm)
+  plant_substeps: 10                        # integration sub-steps per servo period

@@ -1,0 +1,254 @@
+"""The axis servo at run time: Kalman update (Eq. 3), control law (Eqs. 6/17), ZPETC, friction feedforward.
+
+One :class:`AxisController` per axis. Per tick k, :meth:`AxisController.update` takes the interpolator's
+reference x_R(k) and the measurements xm(k), wm(k), and returns the command u(k) in volts as the DAC
+will output it. In the paper's order (Fig. 1):
+
+1. ZPETC: x*_R(k) = z^-d Gzpetc(z) x_R(k), the causal form of Eq. 29; it lags x_R by d = preview_steps on
+   every axis alike (d = 0 with the ZPETC off).
+2. Reference state generator (Eq. 23): xr = x*_R(k), wr = (x*_R(k) - x*_R(k-1)) / (Ts rg).
+3. Kalman update (Eq. 3): [x^ w^ d^](k) = (I - Kobs C)(A x^(k-1) + B u_kf(k-1)) + Kobs [xm wm](k).
+4. Control law (Eq. 6): u_ppc = Kc ([xr wr] - [x^ w^]) + d^ (the d^ term only with disturbance
+   cancellation).
+5. Friction feedforward (Eq. 33): u_fc = α/(Ka Kt) [T±stat e^{-wr/Ω1±} + T±coul (1 - e^{-wr/Ω2±})] for
+   |wr| > Ωr, else 0. u = u_ppc + u_fc, then DAC quantisation and saturation.
+
+The Kalman filter is fed u_ppc, not u (Section 4), so that d^ estimates only what the feedforward left.
+When the DAC saturates, the filter is fed the saturated command minus u_fc: the voltage the amplifier
+really received, less the feedforward part, so that d^ does not wind up during saturation.
+
+The arithmetic is written out on Python floats: a tick costs a few microseconds, which matters for an
+emulator that must run many times faster than real time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drive_plant_sim.dac import quantise_dac
+from drive_plant_sim.friction import FrictionParameters, branch_friction_nm
+
+from .design import ServoDesign
+
+#: The four strategies of Table 2, by the names used on the command line, in topics and in reports.
+STRATEGY_NAMES = ("ppc", "ppc+dc", "zpetc+ppc+dc", "zpetc+ppc+dc+ffric")
+
+
+@dataclass(frozen=True)
+class ControlStrategy:
+    """Which parts of the control scheme are active."""
+
+    disturbance_cancellation: bool = True
+    zpetc: bool = True
+    friction_feedforward: bool = True
+
+    @classmethod
+    def from_name(cls, name: str) -> ControlStrategy:
+        """One of :data:`STRATEGY_NAMES`."""
+        parts = set(name.lower().split("+"))
+        if name.lower() not in STRATEGY_NAMES:
+            raise ValueError(f"unknown strategy {name!r} (allowed: {', '.join(STRATEGY_NAMES)})")
+        return cls(
+            disturbance_cancellation="dc" in parts,
+            zpetc="zpetc" in parts,
+            friction_feedforward="ffric" in parts,
+        )
+
+    @property
+    def name(self) -> str:
+        """The Table 2 name; raises for a combination the paper did not test (e.g. ZPETC without DC)."""
+        parts = (
+            (["zpetc"] if self.zpetc else []) + ["ppc"] + (["dc"] if self.disturbance_cancellation else [])
+        )
+        parts += ["ffric"] if self.friction_feedforward else []
+        return "+".join(parts)
+
+
+@dataclass(frozen=True)
+class FrictionFeedforward:
+    """Eq. 33: the controller's friction model and its tuning.
+
+    Parameters
+    ----------
+    friction
+        Eq. 32 parameters as identified (the controller's model, not necessarily the plant's truth).
+    alpha
+        α, the share of the model fed forward (0.6 / 0.7 for x / y in the paper).
+    deadband_rad_s
+        Ωr: no compensation while |wr| ≤ Ωr.
+    volts_to_torque_nm_per_v
+        Ka·Kt.
+    """
+
+    friction: FrictionParameters
+    alpha: float
+    deadband_rad_s: float
+    volts_to_torque_nm_per_v: float
+
+    def command_v(self, reference_velocity_rad_s: float) -> float:
+        """u_fc (V) for a reference motor velocity wr (rad/s)."""
+        wr = reference_velocity_rad_s
+        if wr > self.deadband_rad_s:
+            torque = branch_friction_nm(1, wr, self.friction)
+        elif wr < -self.deadband_rad_s:
+            torque = branch_friction_nm(-1, wr, self.friction)
+        else:
+            return 0.0
+        return self.alpha * torque / self.volts_to_torque_nm_per_v
+
+
+@dataclass(frozen=True)
+class DacSettings:
+    """The servo board's DAC: resolution and range (±V)."""
+
+    bits: int = 16
+    range_v: float = 10.0
+
+
+@dataclass
+class ControllerOutput:
+    """What one tick computed (all in the paper's units)."""
+
+    command_v: float  #: u after DAC quantisation and saturation (V)
+    ppc_command_v: float  #: u_ppc (V)
+    friction_command_v: float  #: u_fc (V)
+    reference_position_mm: float  #: xr = x*_R(k) (mm), after the ZPETC
+    reference_velocity_rad_s: float  #: wr (rad/s)
+    estimated_position_mm: float  #: x^ (mm)
+    estimated_velocity_rad_s: float  #: w^ (rad/s)
+    estimated_disturbance_v: float  #: d^ (V)
+
+
+class AxisController:
+    """Run-time servo of one axis.
+
+    Parameters
+    ----------
+    design
+        The axis design (gains, ZPETC) from :func:`axis_servo.design.design_servo`.
+    strategy
+        Which components are on. Can be changed between ticks with :meth:`set_strategy`.
+    friction_feedforward
+        The Eq. 33 model; required when the strategy uses FFRIC.
+    dac
+        DAC resolution and range.
+    """
+
+    def __init__(
+        self,
+        design: ServoDesign,
+        strategy: ControlStrategy,
+        friction_feedforward: FrictionFeedforward | None = None,
+        dac: DacSettings | None = None,
+    ) -> None:
+        self.design = design
+        self.dac = dac or DacSettings()
+        self._ffric = friction_feedforward
+        Ts = design.settings.sample_period_s
+        self._inv_ts_rg = 1.0 / (Ts * design.parameters.transmission_mm_per_rad)
+        K = design.kalman_gain
+        IKC = np.eye(3) - K @ design.model.C
+        self._F = [float(v) for v in (IKC @ design.model.A).ravel()]
+        self._G = [float(v) for v in (IKC @ design.model.B).ravel()]
+        self._K = [float(v) for v in K.ravel()]
+        self._kc = (float(design.feedback_gain[0, 0]), float(design.feedback_gain[0, 1]))
+        b, a = design.zpetc.causal_coefficients()
+        self._zb = [float(v) for v in b]
+        self._za = [float(v) for v in a[1:]]
+        self.strategy = strategy
+        self.set_strategy(strategy)
+        self.reset(0.0)
+
+    @property
+    def delay_steps(self) -> int:
+        """Samples by which x*_R lags the interpolator's reference (the ZPETC's causal delay, or 0)."""
+        return self.design.zpetc.preview_steps if self.strategy.zpetc else 0
+
+    def set_strategy(self, strategy: ControlStrategy) -> None:
+        """Switch components on or off. Switching the ZPETC restarts its filter from the current reference."""
+        if strategy.friction_feedforward and self._ffric is None:
+            raise ValueError("friction feedforward needs a FrictionFeedforward model")
+        zpetc_changed = strategy.zpetc != self.strategy.zpetc
+        self.strategy = strategy
+        if zpetc_changed and hasattr(self, "_zx"):
+            self._reset_reference(self._zx[0])
+
+    def set_friction_feedforward(self, model: FrictionFeedforward) -> None:
+        """Replace the Eq. 33 model (for example a new α)."""
+        self._ffric = model
+
+    def _reset_reference(self, position_mm: float) -> None:
+        # At rest the ZPETC's input and output histories both equal the reference (its DC gain is 1).
+        self._zx = [position_mm] * len(self._zb)
+        self._zy = [position_mm] * len(self._za)
+        self._xr_prev = position_mm
+
+    def reset(self, position_mm: float, velocity_rad_s: float = 0.0) -> None:
+        """Start at rest at ``position_mm``: estimator, ZPETC and reference history."""
+        self._xhat = [position_mm, velocity_rad_s, 0.0]
+        self._u_kf_prev = 0.0
+        self._reset_reference(position_mm)
+        self.last: ControllerOutput | None = None
+
+    def update(
+        self, reference_mm: float, measured_position_mm: float, measured_velocity_rad_s: float
+    ) -> ControllerOutput:
+        """One servo tick; returns u(k) and the intermediate signals."""
+        # 1. ZPETC (causal form, direct form I).
+        if self.strategy.zpetc:
+            zx, zy = self._zx, self._zy
+            zx.pop()
+            zx.insert(0, reference_mm)
+            xr = sum(b * x for b, x in zip(self._zb, zx, strict=True)) - sum(
+                a * y for a, y in zip(self._za, zy, strict=True)
+            )
+            if zy:
+                zy.pop()
+                zy.insert(0, xr)
+        else:
+            xr = reference_mm
+            self._zx = [reference_mm] * len(self._zb)
+            self._zy = [reference_mm] * len(self._za)
+        # 2. Reference state generator.
+        wr = (xr - self._xr_prev) * self._inv_ts_rg
+        self._xr_prev = xr
+        # 3. Kalman update, Eq. 3: x^(k) = F x^(k-1) + G u(k-1) + K y(k).
+        F, G, K = self._F, self._G, self._K
+        x0, x1, x2 = self._xhat
+        u = self._u_kf_prev
+        ym, wm = measured_position_mm, measured_velocity_rad_s
+        e0 = F[0] * x0 + F[1] * x1 + F[2] * x2 + G[0] * u + K[0] * ym + K[1] * wm
+        e1 = F[3] * x0 + F[4] * x1 + F[5] * x2 + G[1] * u + K[2] * ym + K[3] * wm
+        e2 = F[6] * x0 + F[7] * x1 + F[8] * x2 + G[2] * u + K[4] * ym + K[5] * wm
+        self._xhat = [e0, e1, e2]
+        # 4. Control law, Eq. 6.
+        u_ppc = self._kc[0] * (xr - e0) + self._kc[1] * (wr - e1)
+        if self.strategy.disturbance_cancellation:
+            u_ppc += e2
+        # 5. Friction feedforward, Eq. 33.
+        u_fc = self._ffric.command_v(wr) if self.strategy.friction_feedforward else 0.0
+        command = quantise_dac(u_ppc + u_fc, self.dac.bits, self.dac.range_v)
+        saturated = abs(command - (u_ppc + u_fc)) > self.dac.range_v / 2**self.dac.bits * 1.0000001
+        self._u_kf_prev = (command - u_fc) if saturated else u_ppc
+        out = ControllerOutput(
+            command_v=command,
+            ppc_command_v=u_ppc,
+            friction_command_v=u_fc,
+            reference_position_mm=xr,
+            reference_velocity_rad_s=wr,
+            estimated_position_mm=e0,
+            estimated_velocity_rad_s=e1,
+            estimated_disturbance_v=e2,
+        )
+        self.last = out
+        return out
+
+
+def finite_or_raise(name: str, value: float) -> float:
+    """Reject NaN and infinity in an input, naming it."""
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value

@@ -1,0 +1,114 @@
+"""The run-time controller against the design's closed loop and against closed forms."""
+
+import control
+import numpy as np
+import pytest
+
+from axis_servo.axis_model import AxisModelParameters
+from axis_servo.controller import (
+    STRATEGY_NAMES,
+    AxisController,
+    ControlStrategy,
+    DacSettings,
+    FrictionFeedforward,
+)
+from axis_servo.design import ServoDesignSettings, design_servo
+from drive_plant_sim.friction import FrictionParameters
+
+X_AXIS = AxisModelParameters(6.4898, 0.4769, 0.007650, 0.0321, 10.0)
+X_FRICTION = FrictionParameters(3.647, -2.702, 2.0, -2.0, 2.205, -1.656, 2.0, -2.0)
+DESIGN = design_servo(X_AXIS, ServoDesignSettings())
+# A DAC so fine and wide that it neither quantises nor saturates: the loop is then exactly linear.
+IDEAL_DAC = DacSettings(bits=52, range_v=1e6)
+
+
+def _ffric(alpha=0.6):
+    return FrictionFeedforward(X_FRICTION, alpha, 1e-3, X_AXIS.volts_to_torque_nm_per_v)
+
+
+def _run_linear_plant(strategy, reference_mm, disturbance_v=0.0):
+    """The controller on the noise-free plant xn(k+1) = Ad xn + Bd (u - d), the model of Eq. 20."""
+    ctl = AxisController(DESIGN, ControlStrategy.from_name(strategy), _ffric(), IDEAL_DAC)
+    ctl.reset(float(reference_mm[0]))
+    Ad, Bd = DESIGN.model.Ad, DESIGN.model.Bd.ravel()
+    x = np.array([float(reference_mm[0]), 0.0])
+    out = []
+    for r in reference_mm:
+        out.append(x[0])
+        u = ctl.update(float(r), x[0], x[1]).command_v
+        x = Ad @ x + Bd * (u - disturbance_v)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("strategy", ["ppc", "ppc+dc"])
+def test_runtime_loop_equals_the_designed_g11(strategy):
+    # The position response of the run-time controller on the model plant must equal G11 of Eq. 26.
+    t = np.arange(400) * 1e-3
+    reference = 0.1 * np.sin(2 * np.pi * 8 * t) + 0.05 * t
+    got = _run_linear_plant(strategy, reference)
+    loop = DESIGN.closed_loop_ppc_dc if strategy == "ppc+dc" else DESIGN.closed_loop_ppc
+    expected = control.forced_response(loop[0, 0], T=t, U=reference - reference[0]).outputs + reference[0]
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+
+
+def test_zpetc_runtime_is_the_designed_cascade_delayed():
+    # With ZPETC the position follows G11·Gzpetc, i.e. the reference delayed by the preview, nearly exactly.
+    t = np.arange(600) * 1e-3
+    reference = 0.2 * np.sin(2 * np.pi * 5 * t)
+    got = _run_linear_plant("zpetc+ppc+dc", reference)
+    d = DESIGN.zpetc.preview_steps
+    b, a = DESIGN.zpetc.causal_coefficients()
+    cascade = control.tf(b, a, 1e-3) * DESIGN.closed_loop_ppc_dc[0, 0]
+    expected = control.forced_response(cascade, T=t, U=reference).outputs
+    np.testing.assert_allclose(got[50:], expected[50:], atol=1e-9)
+    # Near-unity gain, zero phase: within 0.1 % of the 5 Hz amplitude of the delayed reference.
+    assert np.max(np.abs(got[50:] - reference[50 - d : len(t) - d])) < 0.2 * 1e-3
+
+
+def test_disturbance_cancellation_removes_constant_disturbance_and_ppc_does_not():
+    reference = np.zeros(3000)
+    d = 0.5  # V at the amplifier input
+    ppc = _run_linear_plant("ppc", reference, disturbance_v=d)
+    dc = _run_linear_plant("ppc+dc", reference, disturbance_v=d)
+    assert ppc[-1] == pytest.approx(-d / DESIGN.feedback_gain[0, 0], rel=1e-6)
+    assert abs(dc[-1]) < 1e-9
+
+
+def test_friction_feedforward_is_eq33():
+    ff = _ffric(alpha=0.6)
+    kakt = X_AXIS.volts_to_torque_nm_per_v
+    for wr in (5.0, 50.0):
+        torque = 3.647 * np.exp(-wr / 2.0) + 2.205 * (1 - np.exp(-wr / 2.0))
+        assert ff.command_v(wr) == pytest.approx(0.6 * torque / kakt, rel=1e-12)
+        torque = -2.702 * np.exp(wr / 2.0 * -1) + -1.656 * (1 - np.exp(-wr / 2.0))
+        assert ff.command_v(-wr) == pytest.approx(0.6 * torque / kakt, rel=1e-12)
+    assert ff.command_v(0.5e-3) == 0.0 and ff.command_v(-1e-3) == 0.0
+
+
+def test_kalman_filter_is_fed_u_ppc_not_u():
+    # Section 4: with FFRIC the estimator input excludes u_fc, so d^ estimates only what the feedforward left.
+    ctl = AxisController(DESIGN, ControlStrategy.from_name("zpetc+ppc+dc+ffric"), _ffric(), IDEAL_DAC)
+    ctl.reset(0.0)
+    for k in range(50):
+        out = ctl.update(0.01 * k, 0.0, 0.0)
+    assert out.friction_command_v != 0.0
+    assert ctl._u_kf_prev == pytest.approx(out.ppc_command_v)
+
+
+def test_command_is_dac_quantised_and_saturated():
+    ctl = AxisController(DESIGN, ControlStrategy.from_name("ppc"), _ffric(), DacSettings(16, 10.0))
+    ctl.reset(0.0)
+    q = 20.0 / 2**16
+    out = ctl.update(0.0123, 0.0, 0.0)
+    assert out.command_v / q == pytest.approx(round(out.command_v / q), abs=1e-9)
+    ctl.reset(0.0)
+    assert ctl.update(10.0, 0.0, 0.0).command_v == pytest.approx(10.0 - q)
+
+
+def test_strategy_names_round_trip():
+    for name in STRATEGY_NAMES:
+        assert ControlStrategy.from_name(name).name == name
+    with pytest.raises(ValueError, match="unknown strategy"):
+        ControlStrategy.from_name("pid")
+    assert AxisController(DESIGN, ControlStrategy.from_name("ppc"), _ffric()).delay_steps == 0
+    assert AxisController(DESIGN, ControlStrategy.from_name("zpetc+ppc+dc"), _ffric()).delay_steps == 2

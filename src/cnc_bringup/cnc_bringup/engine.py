@@ -1,0 +1,293 @@
+"""The in-process engine: interpolator, servos and plant stepped tick by tick with no middleware.
+
+It runs the same cores the nodes run, in the lockstep order of design.md: at tick k the plant's feedback
+of tick k is read, each servo computes u(k) from the reference of tick k and that feedback, and the plant
+advances over [k·Ts, (k+1)·Ts) with u(k) held. The node graph converts every value it publishes to SI
+units and back; the engine applies the same conversions (``_through_si``) so that both see bit-for-bit
+the same numbers.
+
+Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from axis_servo.controller import AxisController, ControlStrategy
+from axis_servo.design import ServoDesign, design_servo
+from cnc_interpolator.gcode import load_gcode
+from cnc_interpolator.interpolator import Interpolator
+from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
+from contour_monitor.contour import ContourErrorEstimator
+from contour_monitor.metrics import error_report
+from contour_monitor.statistics import RunningStatistics
+from contour_monitor.tracking import TrackingErrorEstimator
+from drive_plant_sim.cutting import CuttingForceModel
+from drive_plant_sim.drive import DrivePlant
+
+from .config import MachineConfig
+
+#: Built-in paths of Section 5.
+BUILTIN_PATHS = {"circle": paper_circle, "diamond": paper_diamond}
+
+#: Axes that carry the XY toolpath, in this order.
+PATH_AXES = ("x", "y")
+
+
+def _through_si(value_mm: float) -> float:
+    """A length as the node graph sees it after publishing it in metres: mm -> m -> mm."""
+    return (value_mm * 1e-3) * 1e3
+
+
+def load_path(spec: str, config: MachineConfig) -> tuple[Toolpath, tuple[float, ...] | None]:
+    """A built-in path name or a G-code file; returns the toolpath and the programmed feeds (mm/s)."""
+    if spec in BUILTIN_PATHS:
+        return BUILTIN_PATHS[spec](), None
+    program = load_gcode(Path(spec), rapid_feed_mm_s=config.trajectory["feed_mm_s"])
+    return program.toolpath, program.feeds_mm_s
+
+
+@dataclass
+class RunRecord:
+    """Per-tick signals of one run (arrays of length ``ticks``; positions in mm, commands in V)."""
+
+    time_s: np.ndarray
+    reference_mm: np.ndarray  #: interpolator reference x_R(k), ticks × axes
+    feedback_position_mm: np.ndarray  #: encoder, ticks × axes
+    feedback_velocity_rad_s: np.ndarray  #: tachometer
+    true_position_mm: np.ndarray
+    true_velocity_rad_s: np.ndarray
+    disturbance_torque_nm: np.ndarray
+    command_v: np.ndarray
+    estimate: np.ndarray  #: ticks × axes × 3: x^ (mm), w^ (rad/s), d^ (V)
+    contour_error_mm: np.ndarray  #: signed, from the encoder position
+    contour_error_true_mm: np.ndarray  #: signed, from the true position
+    tracking_error_mm: np.ndarray  #: ticks × axes, reference(k - d) - encoder(k); NaN for the first d ticks
+
+
+@dataclass
+class RunResult:
+    """What `cnc sim` reports."""
+
+    path: str
+    strategy: str
+    seed: int
+    cutting: bool
+    axes: tuple[str, ...]
+    ticks: int
+    sample_period_s: float
+    motion_start_tick: int
+    motion_end_tick: int  #: first tick at which the reference is at rest again
+    delay_steps: int
+    toolpath: Toolpath
+    record: RunRecord
+    metrics: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """The JSON object of `cnc sim --json` (and of `cnc run`)."""
+        return {
+            "path": self.path,
+            "strategy": self.strategy,
+            "seed": self.seed,
+            "cutting": self.cutting,
+            "ticks": self.ticks,
+            "sample_period_s": self.sample_period_s,
+            "duration_s": (self.motion_end_tick - self.motion_start_tick) * self.sample_period_s,
+            "delay_steps": self.delay_steps,
+            **self.metrics,
+        }
+
+
+class Engine:
+    """Interpolator, per-axis servos and the plant of one machine, stepped in one process.
+
+    Parameters
+    ----------
+    config
+        The validated machine configuration.
+    path
+        ``"circle"``, ``"diamond"`` or a G-code file.
+    strategy
+        One of :data:`axis_servo.controller.STRATEGY_NAMES`.
+    seed
+        Seed of the plant's single random generator.
+    cutting
+        Apply the milling-force model of Section 5.2.
+    designs
+        Servo designs by axis (computed from ``config`` when omitted).
+    """
+
+    def __init__(
+        self,
+        config: MachineConfig,
+        path: str,
+        strategy: str,
+        seed: int = 0,
+        cutting: bool = False,
+        designs: dict[str, ServoDesign] | None = None,
+    ) -> None:
+        missing = [a for a in PATH_AXES if a not in config.axis_names]
+        if missing:
+            raise ValueError(
+                f"the configuration has no axis {missing[0]!r}; an XY toolpath needs axes x and y"
+            )
+        self.config = config
+        self.path_name = path
+        self.strategy = ControlStrategy.from_name(strategy)
+        self.strategy_name = strategy
+        self.seed = seed
+        self.cutting = cutting
+        self.axes = PATH_AXES
+        self.toolpath, feeds = load_path(path, config)
+        self.interpolator = Interpolator(self.toolpath, feeds, config.interpolator_settings())
+        settings = config.servo_design_settings()
+        self.designs = designs or {
+            a: design_servo(config.axis_model_parameters(a), settings) for a in self.axes
+        }
+        self.controllers = {
+            a: AxisController(self.designs[a], self.strategy, config.friction_feedforward(a))
+            for a in self.axes
+        }
+        model = CuttingForceModel(config.cutting_parameters()) if cutting else None
+        self.plant = DrivePlant(
+            {a: config.drive_parameters(a) for a in self.axes},
+            config.sample_period_s,
+            seed,
+            substeps=config.simulation["plant_substeps"],
+            cutting=model,
+            cutting_axes=self.axes,
+        )
+        start = self.interpolator.position_mm[0]
+        offset = config.simulation["initial_offset_mm"]
+        # The table starts short of the start point, as a previous positioning move would leave it.
+        self.plant.set_positions_mm({a: float(start[i]) - offset for i, a in enumerate(self.axes)})
+        for i, a in enumerate(self.axes):
+            self.controllers[a].reset(float(start[i]))
+
+    @property
+    def delay_steps(self) -> int:
+        """The ZPETC's causal delay, equal on every axis."""
+        return max(c.delay_steps for c in self.controllers.values())
+
+    def run(self) -> RunResult:
+        """Run the program from tick 0 to the end of the dwell after the motion."""
+        interp = self.interpolator
+        n = interp.num_samples
+        naxes = len(self.axes)
+        ref = np.array([[_through_si(float(v)) for v in row] for row in interp.position_mm])
+        fb_x = np.empty((n, naxes))
+        fb_w = np.empty((n, naxes))
+        true_x = np.empty((n, naxes))
+        true_w = np.empty((n, naxes))
+        dist = np.empty((n, naxes))
+        cmd = np.empty((n, naxes))
+        est = np.empty((n, naxes, 3))
+        drives = [self.plant[a] for a in self.axes]
+        controllers = [self.controllers[a] for a in self.axes]
+        commands = dict.fromkeys(self.axes, 0.0)
+        for k in range(n):
+            for i, (drive, ctl) in enumerate(zip(drives, controllers, strict=True)):
+                xm = _through_si(drive.measured_position_mm)
+                wm = drive.measured_velocity_rad_s
+                fb_x[k, i], fb_w[k, i] = xm, wm
+                true_x[k, i], true_w[k, i] = drive.true_position_mm, drive.true_velocity_rad_s
+                # Disturbance over the period that ended at tick k (0 at tick 0), as /drive/true_state has it.
+                dist[k, i] = drive.disturbance_torque_nm
+                out = ctl.update(ref[k, i], xm, wm)
+                cmd[k, i] = out.command_v
+                est[k, i] = (
+                    out.estimated_position_mm,
+                    out.estimated_velocity_rad_s,
+                    out.estimated_disturbance_v,
+                )
+                commands[self.axes[i]] = out.command_v
+            self.plant.step(commands)
+        time_s = np.arange(n) * self.config.sample_period_s
+        return self._result(time_s, ref, fb_x, fb_w, true_x, true_w, dist, cmd, est)
+
+    #: Rest errors are averaged over this many ticks just before the motion and at the end of the record.
+    REST_WINDOW_TICKS = 50
+
+    def _rest_errors(self, ref: np.ndarray, fb_x: np.ndarray, true_x: np.ndarray, start: int) -> dict:
+        """Steady errors at rest (µm): reference minus position, before the motion and after it."""
+        w = self.REST_WINDOW_TICKS
+        windows = {"before": slice(max(start - w, 0), start), "after": slice(len(ref) - w, len(ref))}
+        out = {}
+        for key, position in (("rest_error_um", fb_x), ("rest_error_true_um", true_x)):
+            out[key] = {
+                when: {a: float(np.mean(ref[s, i] - position[s, i])) * 1e3 for i, a in enumerate(self.axes)}
+                for when, s in windows.items()
+            }
+        return out
+
+    def _result(self, time_s, ref, fb_x, fb_w, true_x, true_w, dist, cmd, est) -> RunResult:
+        Ts = self.config.sample_period_s
+        d = self.delay_steps
+        start = round(self.interpolator.motion_start_s / Ts)
+        end = start + round(self.interpolator.duration_s / Ts)
+        contour = ContourErrorEstimator(self.toolpath)
+        contour_true = ContourErrorEstimator(self.toolpath)
+        tracking = TrackingErrorEstimator(self.axes, delay_steps=d)
+        n = len(time_s)
+        e_contour = np.empty(n)
+        e_contour_true = np.empty(n)
+        e_tracking = np.full((n, len(self.axes)), np.nan)
+        contour_stats = RunningStatistics()
+        contour_true_stats = RunningStatistics()
+        for k in range(n):
+            e_contour[k] = contour.update(fb_x[k])
+            e_contour_true[k] = contour_true.update(true_x[k])
+            e = tracking.update(ref[k], fb_x[k])
+            if e is not None:
+                e_tracking[k] = e
+            # Statistics over the motion: from its start to the reference at rest, shifted by the delay.
+            if start <= k <= end + d:
+                contour_stats.update(e_contour[k])
+                contour_true_stats.update(e_contour_true[k])
+        motion = slice(start + d, end + d + 1)
+        tracking_stats = {a: RunningStatistics() for a in self.axes}
+        for i, a in enumerate(self.axes):
+            tracking_stats[a].extend(e_tracking[motion, i])
+        metrics = error_report(contour_stats, tracking_stats)
+        metrics["contour_error_true_um"] = error_report(contour_true_stats)["contour_error_um"]
+        # Table 2's window: the motion with the rests around it (see machine.yaml).
+        first = max(start - round(self.config.simulation["record_before_s"] / Ts), d)
+        record_contour = RunningStatistics()
+        record_contour.extend(e_contour[first:])
+        record_tracking = {a: RunningStatistics() for a in self.axes}
+        for i, a in enumerate(self.axes):
+            record_tracking[a].extend(e_tracking[first:, i])
+        metrics["table2_error_um"] = error_report(record_contour, record_tracking)
+        metrics.update(self._rest_errors(ref, fb_x, true_x, start))
+        record = RunRecord(
+            time_s=time_s,
+            reference_mm=ref,
+            feedback_position_mm=fb_x,
+            feedback_velocity_rad_s=fb_w,
+            true_position_mm=true_x,
+            true_velocity_rad_s=true_w,
+            disturbance_torque_nm=dist,
+            command_v=cmd,
+            estimate=est,
+            contour_error_mm=e_contour,
+            contour_error_true_mm=e_contour_true,
+            tracking_error_mm=e_tracking,
+        )
+        return RunResult(
+            path=self.path_name,
+            strategy=self.strategy_name,
+            seed=self.seed,
+            cutting=self.cutting,
+            axes=self.axes,
+            ticks=n,
+            sample_period_s=Ts,
+            motion_start_tick=start,
+            motion_end_tick=end,
+            delay_steps=d,
+            toolpath=self.toolpath,
+            record=record,
+            metrics=metrics,
+        )
