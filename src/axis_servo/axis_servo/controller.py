@@ -108,7 +108,7 @@ class DacSettings:
     range_v: float = 10.0
 
 
-@dataclass
+@dataclass(slots=True)
 class ControllerOutput:
     """What one tick computed (all in the paper's units)."""
 
@@ -158,6 +158,8 @@ class AxisController:
         b, a = design.zpetc.causal_coefficients()
         self._zb = [float(v) for v in b]
         self._za = [float(v) for v in a[1:]]
+        # Anything beyond half a step (with margin for rounding) off the request is saturation.
+        self._dac_half_step = 0.5 * 2.0 * self.dac.range_v / 2**self.dac.bits * 1.000001
         self.strategy = strategy
         self.set_strategy(strategy)
         self.reset(0.0)
@@ -188,7 +190,7 @@ class AxisController:
 
     def reset(self, position_mm: float, velocity_rad_s: float = 0.0) -> None:
         """Start at rest at ``position_mm``: estimator, ZPETC and reference history."""
-        self._xhat = [position_mm, velocity_rad_s, 0.0]
+        self._xhat = (position_mm, velocity_rad_s, 0.0)
         self._u_kf_prev = 0.0
         self._reset_reference(position_mm)
         self.last: ControllerOutput | None = None
@@ -197,17 +199,20 @@ class AxisController:
         self, reference_mm: float, measured_position_mm: float, measured_velocity_rad_s: float
     ) -> ControllerOutput:
         """One servo tick; returns u(k) and the intermediate signals."""
-        # 1. ZPETC (causal form, direct form I).
+        # 1. ZPETC (causal form, direct form I): shift the histories, newest first.
         if self.strategy.zpetc:
-            zx, zy = self._zx, self._zy
-            zx.pop()
-            zx.insert(0, reference_mm)
-            xr = sum(b * x for b, x in zip(self._zb, zx, strict=True)) - sum(
-                a * y for a, y in zip(self._za, zy, strict=True)
-            )
+            zx = self._zx
+            zx[1:] = zx[:-1]
+            zx[0] = reference_mm
+            zy = self._zy
+            xr = 0.0
+            for b, x in zip(self._zb, zx):  # noqa: B905 - equal lengths by construction
+                xr += b * x
+            for a, y in zip(self._za, zy):  # noqa: B905
+                xr -= a * y
             if zy:
-                zy.pop()
-                zy.insert(0, xr)
+                zy[1:] = zy[:-1]
+                zy[0] = xr
         else:
             xr = reference_mm
             self._zx = [reference_mm] * len(self._zb)
@@ -216,33 +221,28 @@ class AxisController:
         wr = (xr - self._xr_prev) * self._inv_ts_rg
         self._xr_prev = xr
         # 3. Kalman update, Eq. 3: x^(k) = F x^(k-1) + G u(k-1) + K y(k).
-        F, G, K = self._F, self._G, self._K
+        F0, F1, F2, F3, F4, F5, F6, F7, F8 = self._F
+        G0, G1, G2 = self._G
+        K0, K1, K2, K3, K4, K5 = self._K
         x0, x1, x2 = self._xhat
         u = self._u_kf_prev
         ym, wm = measured_position_mm, measured_velocity_rad_s
-        e0 = F[0] * x0 + F[1] * x1 + F[2] * x2 + G[0] * u + K[0] * ym + K[1] * wm
-        e1 = F[3] * x0 + F[4] * x1 + F[5] * x2 + G[1] * u + K[2] * ym + K[3] * wm
-        e2 = F[6] * x0 + F[7] * x1 + F[8] * x2 + G[2] * u + K[4] * ym + K[5] * wm
-        self._xhat = [e0, e1, e2]
+        e0 = F0 * x0 + F1 * x1 + F2 * x2 + G0 * u + K0 * ym + K1 * wm
+        e1 = F3 * x0 + F4 * x1 + F5 * x2 + G1 * u + K2 * ym + K3 * wm
+        e2 = F6 * x0 + F7 * x1 + F8 * x2 + G2 * u + K4 * ym + K5 * wm
+        self._xhat = (e0, e1, e2)
         # 4. Control law, Eq. 6.
         u_ppc = self._kc[0] * (xr - e0) + self._kc[1] * (wr - e1)
         if self.strategy.disturbance_cancellation:
             u_ppc += e2
         # 5. Friction feedforward, Eq. 33.
         u_fc = self._ffric.command_v(wr) if self.strategy.friction_feedforward else 0.0
-        command = quantise_dac(u_ppc + u_fc, self.dac.bits, self.dac.range_v)
-        saturated = abs(command - (u_ppc + u_fc)) > self.dac.range_v / 2**self.dac.bits * 1.0000001
-        self._u_kf_prev = (command - u_fc) if saturated else u_ppc
-        out = ControllerOutput(
-            command_v=command,
-            ppc_command_v=u_ppc,
-            friction_command_v=u_fc,
-            reference_position_mm=xr,
-            reference_velocity_rad_s=wr,
-            estimated_position_mm=e0,
-            estimated_velocity_rad_s=e1,
-            estimated_disturbance_v=e2,
-        )
+        requested = u_ppc + u_fc
+        command = quantise_dac(requested, self.dac.bits, self.dac.range_v)
+        # The estimator gets the voltage the amplifier really received, less the feedforward: u_ppc unless
+        # the DAC saturated (quantisation alone is the input noise Rũ the filter was designed for).
+        self._u_kf_prev = (command - u_fc) if abs(command - requested) > self._dac_half_step else u_ppc
+        out = ControllerOutput(command, u_ppc, u_fc, xr, wr, e0, e1, e2)
         self.last = out
         return out
 

@@ -176,37 +176,49 @@ class Engine:
         """Run the program from tick 0 to the end of the dwell after the motion."""
         interp = self.interpolator
         n = interp.num_samples
-        naxes = len(self.axes)
-        ref = np.array([[_through_si(float(v)) for v in row] for row in interp.position_mm])
-        fb_x = np.empty((n, naxes))
-        fb_w = np.empty((n, naxes))
-        true_x = np.empty((n, naxes))
-        true_w = np.empty((n, naxes))
-        dist = np.empty((n, naxes))
-        cmd = np.empty((n, naxes))
-        est = np.empty((n, naxes, 3))
+        ref_rows = [[_through_si(float(v)) for v in row] for row in interp.position_mm]
+        # Per-tick rows in plain lists: element-wise numpy stores cost more than the physics here.
+        rows: list[tuple] = []
+        append = rows.append
         drives = [self.plant[a] for a in self.axes]
-        controllers = [self.controllers[a] for a in self.axes]
+        pairs = list(zip(self.axes, drives, [self.controllers[a] for a in self.axes], strict=True))
         commands = dict.fromkeys(self.axes, 0.0)
+        step = self.plant.step
         for k in range(n):
-            for i, (drive, ctl) in enumerate(zip(drives, controllers, strict=True)):
+            ref_k = ref_rows[k]
+            for i, (name, drive, ctl) in enumerate(pairs):
                 xm = _through_si(drive.measured_position_mm)
                 wm = drive.measured_velocity_rad_s
-                fb_x[k, i], fb_w[k, i] = xm, wm
-                true_x[k, i], true_w[k, i] = drive.true_position_mm, drive.true_velocity_rad_s
+                out = ctl.update(ref_k[i], xm, wm)
+                commands[name] = out.command_v
                 # Disturbance over the period that ended at tick k (0 at tick 0), as /drive/true_state has it.
-                dist[k, i] = drive.disturbance_torque_nm
-                out = ctl.update(ref[k, i], xm, wm)
-                cmd[k, i] = out.command_v
-                est[k, i] = (
-                    out.estimated_position_mm,
-                    out.estimated_velocity_rad_s,
-                    out.estimated_disturbance_v,
+                append(
+                    (
+                        xm,
+                        wm,
+                        drive.true_position_mm,
+                        drive.true_velocity_rad_s,
+                        drive.disturbance_torque_nm,
+                        out.command_v,
+                        out.estimated_position_mm,
+                        out.estimated_velocity_rad_s,
+                        out.estimated_disturbance_v,
+                    )
                 )
-                commands[self.axes[i]] = out.command_v
-            self.plant.step(commands)
+            step(commands)
+        data = np.array(rows).reshape(n, len(self.axes), 9)
         time_s = np.arange(n) * self.config.sample_period_s
-        return self._result(time_s, ref, fb_x, fb_w, true_x, true_w, dist, cmd, est)
+        return self._result(
+            time_s,
+            np.array(ref_rows),
+            data[:, :, 0],
+            data[:, :, 1],
+            data[:, :, 2],
+            data[:, :, 3],
+            data[:, :, 4],
+            data[:, :, 5],
+            data[:, :, 6:9],
+        )
 
     #: Rest errors are averaged over this many ticks just before the motion and at the end of the record.
     REST_WINDOW_TICKS = 50

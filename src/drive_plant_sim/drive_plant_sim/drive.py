@@ -223,6 +223,10 @@ class AxisDrive:
         Karnopp velocity window: below this speed the axis is treated as at rest (default 1e-6 rad/s).
     initial_position_mm : float, optional
         Initial table position, mm; the axis starts at rest.
+    fast_velocity_factor : float or None, optional
+        Above this many times the largest friction velocity constant |Ω| (8: the exponentials of Eq. 32
+        are below 3e-4), a period whose velocity stays beyond that speed is integrated in one midpoint
+        step instead of ``substeps`` (default 8; None always sub-steps).
     """
 
     def __init__(
@@ -233,6 +237,7 @@ class AxisDrive:
         substeps: int = 10,
         stick_velocity_rad_s: float = 1e-6,
         initial_position_mm: float = 0.0,
+        fast_velocity_factor: float | None = 8.0,
     ) -> None:
         if not (math.isfinite(sample_period_s) and sample_period_s > 0.0):
             raise ValueError(f"sample_period_s must be > 0, got {sample_period_s!r}")
@@ -253,6 +258,15 @@ class AxisDrive:
         self._h = self.sample_period_s / substeps
         self._E, self._P, self._G, self._Q = zoh_coefficients(self._J, self._B, self._h)
         self._E2, self._P2, _, _ = zoh_coefficients(self._J, self._B, 0.5 * self._h)
+        self._Ef, self._Pf, self._Gf, self._Qf = zoh_coefficients(self._J, self._B, self.sample_period_s)
+        self._E2f, self._P2f, _, _ = zoh_coefficients(self._J, self._B, 0.5 * self.sample_period_s)
+        slowest = max(
+            abs(f.stribeck_velocity_positive_rad_s),
+            abs(f.stribeck_velocity_negative_rad_s),
+            abs(f.coulomb_velocity_positive_rad_s),
+            abs(f.coulomb_velocity_negative_rad_s),
+        )
+        self._fast_velocity = math.inf if fast_velocity_factor is None else fast_velocity_factor * slowest
         self._ts_pos = f.static_positive_nm
         self._ts_neg = f.static_negative_nm
         # Eq. 32 branch constants: (T_stat, 1/Ω1, T_coul, 1/Ω2) for w > 0 and w < 0.
@@ -325,7 +339,24 @@ class AxisDrive:
         w = self._w
         th = 0.0  # motor angle travelled in this period, rad
         fint = 0.0  # integral of the friction torque over the period, N·m·s
-        for _ in range(self.substeps):
+        substeps = self.substeps
+        wf = self._fast_velocity
+        if w > wf or w < -wf:
+            # Far from zero velocity the friction of Eq. 32 is smooth and nearly constant (its exponentials
+            # are below e^-fast_velocity_factor), so one midpoint step over the whole period is as accurate
+            # as the sub-steps, which are needed only near rest, reversal and breakaway.
+            cs, c1, cc, c2 = self._fp if w > 0.0 else self._fn
+            f0 = cs * exp(-w * c1) - cc * expm1(-w * c2)
+            wm = self._E2f * w + self._P2f * (T - f0)
+            f1 = cs * exp(-wm * c1) - cc * expm1(-wm * c2)
+            F = T - f1
+            wn = self._Ef * w + self._Pf * F
+            if wn > wf if w > 0.0 else wn < -wf:
+                th = self._Gf * w + self._Qf * F
+                w = wn
+                fint = f1 * self.sample_period_s
+                substeps = 0
+        for _ in range(substeps):
             if -eps < w < eps:
                 if ts_neg <= T <= ts_pos:
                     w = 0.0  # stuck: friction balances the applied torque
