@@ -23,6 +23,7 @@ $(STAMP): requirements.txt $(foreach p,$(PACKAGES),src/$(p)/setup.py)
 demo: $(STAMP)
 	$(BIN)/cnc design --axis x --plot out/design
 	$(BIN)/cnc design --axis y --plot out/design
+	$(BIN)/cnc compare --plot out/table2
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
