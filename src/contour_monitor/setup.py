@@ -20,6 +20,9 @@ setup(
     description=("Contour and tracking error of a CNC feed-drive emulator, live and from recordings."),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "monitor = contour_monitor.monitor_node:main",
+            "recorder = contour_monitor.recorder_node:main",
+        ],
     },
 )

@@ -21,10 +21,7 @@ from axis_servo.design import ServoDesign, design_servo
 from cnc_interpolator.gcode import load_gcode
 from cnc_interpolator.interpolator import Interpolator
 from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
-from contour_monitor.contour import ContourErrorEstimator
-from contour_monitor.metrics import error_report
-from contour_monitor.statistics import RunningStatistics
-from contour_monitor.tracking import TrackingErrorEstimator
+from contour_monitor.analysis import errors_and_metrics
 from drive_plant_sim.cutting import CuttingForceModel
 from drive_plant_sim.drive import DrivePlant
 
@@ -196,7 +193,7 @@ class Engine:
                     (
                         xm,
                         wm,
-                        drive.true_position_mm,
+                        _through_si(drive.true_position_mm),
                         drive.true_velocity_rad_s,
                         drive.disturbance_torque_nm,
                         out.command_v,
@@ -208,7 +205,7 @@ class Engine:
             step(commands)
         data = np.array(rows).reshape(n, len(self.axes), 9)
         time_s = np.arange(n) * self.config.sample_period_s
-        return self._result(
+        return self.evaluate(
             time_s,
             np.array(ref_rows),
             data[:, :, 0],
@@ -220,60 +217,28 @@ class Engine:
             data[:, :, 6:9],
         )
 
-    #: Rest errors are averaged over this many ticks just before the motion and at the end of the record.
-    REST_WINDOW_TICKS = 50
+    def evaluate(self, time_s, ref, fb_x, fb_w, true_x, true_w, dist, cmd, est) -> RunResult:
+        """Metrics of a run from its per-tick signals (ticks × axes arrays; positions in mm).
 
-    def _rest_errors(self, ref: np.ndarray, fb_x: np.ndarray, true_x: np.ndarray, start: int) -> dict:
-        """Steady errors at rest (µm): reference minus position, before the motion and after it."""
-        w = self.REST_WINDOW_TICKS
-        windows = {"before": slice(max(start - w, 0), start), "after": slice(len(ref) - w, len(ref))}
-        out = {}
-        for key, position in (("rest_error_um", fb_x), ("rest_error_true_um", true_x)):
-            out[key] = {
-                when: {a: float(np.mean(ref[s, i] - position[s, i])) * 1e3 for i, a in enumerate(self.axes)}
-                for when, s in windows.items()
-            }
-        return out
-
-    def _result(self, time_s, ref, fb_x, fb_w, true_x, true_w, dist, cmd, est) -> RunResult:
+        :meth:`run` calls it on what the engine computed; `cnc run` calls it on what a recording of the
+        node graph holds, so that both report through the same code
+        (:func:`contour_monitor.analysis.errors_and_metrics`).
+        """
         Ts = self.config.sample_period_s
         d = self.delay_steps
         start = round(self.interpolator.motion_start_s / Ts)
         end = start + round(self.interpolator.duration_s / Ts)
-        contour = ContourErrorEstimator(self.toolpath)
-        contour_true = ContourErrorEstimator(self.toolpath)
-        tracking = TrackingErrorEstimator(self.axes, delay_steps=d)
-        n = len(time_s)
-        e_contour = np.empty(n)
-        e_contour_true = np.empty(n)
-        e_tracking = np.full((n, len(self.axes)), np.nan)
-        contour_stats = RunningStatistics()
-        contour_true_stats = RunningStatistics()
-        for k in range(n):
-            e_contour[k] = contour.update(fb_x[k])
-            e_contour_true[k] = contour_true.update(true_x[k])
-            e = tracking.update(ref[k], fb_x[k])
-            if e is not None:
-                e_tracking[k] = e
-            # Statistics over the motion: from its start to the reference at rest, shifted by the delay.
-            if start <= k <= end + d:
-                contour_stats.update(e_contour[k])
-                contour_true_stats.update(e_contour_true[k])
-        motion = slice(start + d, end + d + 1)
-        tracking_stats = {a: RunningStatistics() for a in self.axes}
-        for i, a in enumerate(self.axes):
-            tracking_stats[a].extend(e_tracking[motion, i])
-        metrics = error_report(contour_stats, tracking_stats)
-        metrics["contour_error_true_um"] = error_report(contour_true_stats)["contour_error_um"]
-        # Table 2's window: the motion with the rests around it (see machine.yaml).
-        first = max(start - round(self.config.simulation["record_before_s"] / Ts), d)
-        record_contour = RunningStatistics()
-        record_contour.extend(e_contour[first:])
-        record_tracking = {a: RunningStatistics() for a in self.axes}
-        for i, a in enumerate(self.axes):
-            record_tracking[a].extend(e_tracking[first:, i])
-        metrics["table2_error_um"] = error_report(record_contour, record_tracking)
-        metrics.update(self._rest_errors(ref, fb_x, true_x, start))
+        metrics, e_contour, e_contour_true, e_tracking = errors_and_metrics(
+            self.toolpath,
+            ref,
+            fb_x,
+            true_x,
+            d,
+            start,
+            end,
+            record_before_ticks=round(self.config.simulation["record_before_s"] / Ts),
+            axes=self.axes,
+        )
         record = RunRecord(
             time_s=time_s,
             reference_mm=ref,
@@ -294,7 +259,7 @@ class Engine:
             seed=self.seed,
             cutting=self.cutting,
             axes=self.axes,
-            ticks=n,
+            ticks=len(time_s),
             sample_period_s=Ts,
             motion_start_tick=start,
             motion_end_tick=end,

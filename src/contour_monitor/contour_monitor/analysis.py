@@ -1,0 +1,297 @@
+"""Reading a recording back into per-tick arrays, and its metrics recomputed with the same cores.
+
+A recording is the MCAP the recorder writes (a ``.mcap`` file or a rosbag2 bag directory holding one).
+:func:`read_recording` decodes it with ``mcap`` + ``mcap_ros2`` into a :class:`Recording` of numpy arrays
+indexed by tick (``tick = round(stamp / Ts)``), converted back to the cores' units (m * 1e3 -> mm; motor
+velocities rad/s, commands V, torques N·m unchanged). :func:`recording_metrics` recomputes the error
+report exactly as the in-process engine does (same estimators, same windows), so for a graph run it
+equals `cnc sim`'s metrics.
+
+Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from cnc_interpolator.toolpath import Toolpath
+from contour_monitor.contour import ContourErrorEstimator
+from contour_monitor.metrics import error_report
+from contour_monitor.statistics import RunningStatistics
+from contour_monitor.tracking import TrackingErrorEstimator
+
+__all__ = [
+    "REST_WINDOW_TICKS",
+    "Recording",
+    "metrics_from_arrays",
+    "mcap_file_of",
+    "read_recording",
+    "recording_metrics",
+]
+
+PATH_AXES = ("x", "y")
+
+
+def mcap_file_of(path: str | os.PathLike[str]) -> Path:
+    """The ``.mcap`` file of a recording: ``path`` itself, or the single one in a bag directory."""
+    p = Path(path)
+    if p.is_dir():
+        files = sorted(p.glob("*.mcap"))
+        if len(files) != 1:
+            raise FileNotFoundError(f"{str(p)!r} holds {len(files)} .mcap files, expected one")
+        return files[0]
+    return p
+
+
+@dataclass
+class Recording:
+    """Per-tick signals of a recording (NaN where a tick has no message). Positions in mm."""
+
+    sample_period_s: float
+    axes: tuple[str, ...]
+    ticks: int
+    reference_mm: np.ndarray  #: ticks × 2 (x, y)
+    reference_velocity_mm_s: np.ndarray  #: ticks × 2
+    feedback_position_mm: np.ndarray  #: ticks × axes
+    feedback_velocity_rad_s: np.ndarray
+    true_position_mm: np.ndarray
+    true_velocity_rad_s: np.ndarray
+    disturbance_torque_nm: np.ndarray
+    command_v: np.ndarray  #: ticks × axes
+    estimate: np.ndarray  #: ticks × axes × 3: x^ (mm), w^ (rad/s), d^ (V)
+    contour_error_mm: np.ndarray  #: ticks × 2: from the encoder, from the true position (monitor)
+    tracking_error_mm: np.ndarray  #: ticks × 2 (monitor)
+    clock_ticks: np.ndarray  #: the /clock values, as ticks
+    program_info: dict | None = None
+    statistics: list[dict] = field(default_factory=list)  #: /monitor/statistics, decoded
+    message_counts: dict[str, int] = field(default_factory=dict)
+
+
+def _tick(stamp, period_ns: int) -> int:
+    ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+    return (ns + period_ns // 2) // period_ns
+
+
+def _put(target: np.ndarray, k: int, values) -> None:
+    if 0 <= k < len(target):
+        n = min(len(values), target.shape[1])
+        target[k, :n] = [float(v) for v in values[:n]]
+
+
+def read_recording(path: str | os.PathLike[str], sample_period_s: float | None = None) -> Recording:
+    """Decode a recording into per-tick arrays.
+
+    ``sample_period_s`` defaults to the ``/cnc/program_info`` value, else 0.001 s. The number of ticks
+    is one more than the largest feedback (or reference) tick.
+    """
+    by_topic: dict[str, list] = {}
+    with open(mcap_file_of(path), "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
+            by_topic.setdefault(channel.topic, []).append((message.log_time, decoded))
+    info = None
+    if by_topic.get("/cnc/program_info"):
+        try:
+            info = json.loads(by_topic["/cnc/program_info"][-1][1].data)
+        except ValueError:
+            info = None
+    Ts = sample_period_s or (info or {}).get("sample_period_s") or 0.001
+    period_ns = round(Ts * 1e9)
+    fb_msgs = by_topic.get("/drive/feedback", [])
+    axes: tuple[str, ...] = tuple(fb_msgs[0][1].name) if fb_msgs and fb_msgs[0][1].name else PATH_AXES
+    source = fb_msgs or by_topic.get("/cnc/reference", [])
+    last = max((_tick(m.header.stamp, period_ns) for _, m in source), default=-1)
+    n = last + 1
+    na = len(axes)
+
+    def empty(*shape):
+        return np.full((n, *shape), np.nan)
+
+    rec = Recording(
+        sample_period_s=Ts,
+        axes=axes,
+        ticks=n,
+        reference_mm=empty(2),
+        reference_velocity_mm_s=empty(2),
+        feedback_position_mm=empty(na),
+        feedback_velocity_rad_s=empty(na),
+        true_position_mm=empty(na),
+        true_velocity_rad_s=empty(na),
+        disturbance_torque_nm=empty(na),
+        command_v=empty(na),
+        estimate=empty(na, 3),
+        contour_error_mm=empty(2),
+        tracking_error_mm=empty(2),
+        clock_ticks=np.array(
+            [
+                (m.clock.sec * 1_000_000_000 + m.clock.nanosec + period_ns // 2) // period_ns
+                for _, m in by_topic.get("/clock", [])
+            ],
+            dtype=np.int64,
+        ),
+        program_info=info,
+        message_counts={t: len(v) for t, v in by_topic.items()},
+    )
+    for _, m in by_topic.get("/cnc/reference", []):
+        k = _tick(m.header.stamp, period_ns)
+        _put(rec.reference_mm, k, [v * 1e3 for v in m.position])
+        _put(rec.reference_velocity_mm_s, k, [v * 1e3 for v in m.velocity])
+    for _, m in fb_msgs:
+        k = _tick(m.header.stamp, period_ns)
+        _put(rec.feedback_position_mm, k, [v * 1e3 for v in m.position])
+        _put(rec.feedback_velocity_rad_s, k, m.velocity)
+    for _, m in by_topic.get("/drive/true_state", []):
+        k = _tick(m.header.stamp, period_ns)
+        _put(rec.true_position_mm, k, [v * 1e3 for v in m.position])
+        _put(rec.true_velocity_rad_s, k, m.velocity)
+        _put(rec.disturbance_torque_nm, k, m.effort)
+    for i, a in enumerate(axes):
+        for _, m in by_topic.get(f"/axis_{a}/command", []):
+            k = _tick(m.header.stamp, period_ns)
+            if 0 <= k < n and m.effort:
+                rec.command_v[k, i] = float(m.effort[0])
+        for _, m in by_topic.get(f"/axis_{a}/estimate", []):
+            k = _tick(m.header.stamp, period_ns)
+            if 0 <= k < n and m.position and m.velocity and m.effort:
+                rec.estimate[k, i] = (m.position[0] * 1e3, m.velocity[0], m.effort[0])
+    for _, m in by_topic.get("/monitor/contour_error", []):
+        k = _tick(m.header.stamp, period_ns)
+        _put(rec.contour_error_mm, k, (m.vector.x * 1e3, m.vector.y * 1e3))
+    for _, m in by_topic.get("/monitor/tracking_error", []):
+        k = _tick(m.header.stamp, period_ns)
+        _put(rec.tracking_error_mm, k, [v * 1e3 for v in m.position])
+    for _, m in by_topic.get("/monitor/statistics", []):
+        rec.statistics.append(
+            {
+                "tick": _tick(m.header.stamp, period_ns),
+                "status": {s.name: {kv.key: kv.value for kv in s.values} for s in m.status},
+            }
+        )
+    return rec
+
+
+#: Rest errors are averaged over this many ticks (the engine's ``REST_WINDOW_TICKS``).
+REST_WINDOW_TICKS = 50
+
+
+def metrics_from_arrays(*args, **kwargs) -> dict:
+    """The engine's metrics from per-tick XY positions in mm (see :func:`errors_and_metrics`)."""
+    return errors_and_metrics(*args, **kwargs)[0]
+
+
+def errors_and_metrics(
+    toolpath: Toolpath,
+    reference_mm: np.ndarray,
+    feedback_mm: np.ndarray,
+    true_mm: np.ndarray,
+    delay_steps: int,
+    motion_start_tick: int,
+    motion_end_tick: int,
+    record_before_ticks: int | None = None,
+    rest_window_ticks: int = REST_WINDOW_TICKS,
+    axes: tuple[str, ...] = PATH_AXES,
+) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-tick errors and the metrics of a run, from per-tick XY positions in mm.
+
+    The one definition of the metric windows, used by the in-process engine, by the analysis of a
+    recording and (tick by tick, with the same cores) by the monitor node. Returns the metrics dict
+    (µm) and the signed contour error from the encoder and from the true position and the tracking error
+    (ticks × axes, NaN for the first ``delay_steps`` ticks), all in mm.
+
+    - ``contour_error_um`` / ``contour_error_true_um``: encoder / true position, ticks ``[start, end + d]``;
+    - ``tracking_error_um``: ``r(k − d) − y(k)`` over ``[start + d, end + d]``;
+    - ``table2_error_um`` (when ``record_before_ticks`` is given): contour and tracking error from tick
+      ``max(start − record_before_ticks, d)`` to the last;
+    - ``rest_error_um`` / ``rest_error_true_um``: mean of ``r − y`` over the ``rest_window_ticks`` ticks
+      before ``start`` and the last ``rest_window_ticks`` ticks.
+    """
+    ref = np.asarray(reference_mm, dtype=float)
+    fb = np.asarray(feedback_mm, dtype=float)
+    tr = np.asarray(true_mm, dtype=float)
+    n = len(fb)
+    d = int(delay_steps)
+    start, end = int(motion_start_tick), int(motion_end_tick)
+    contour = ContourErrorEstimator(toolpath)
+    contour_true = ContourErrorEstimator(toolpath)
+    tracking = TrackingErrorEstimator(axes, delay_steps=d)
+    e_contour = np.empty(n)
+    e_contour_true = np.empty(n)
+    e_tracking = np.full((n, len(axes)), np.nan)
+    contour_stats = RunningStatistics()
+    contour_true_stats = RunningStatistics()
+    fb_rows = fb.tolist()
+    tr_rows = tr.tolist()
+    ref_rows = ref.tolist()
+    for k in range(n):
+        e_contour[k] = contour.update(fb_rows[k])
+        e_contour_true[k] = e_true = contour_true.update(tr_rows[k])
+        e = tracking.update(ref_rows[k], fb_rows[k])
+        if e is not None:
+            e_tracking[k] = e
+        if start <= k <= end + d:
+            contour_stats.update(e_contour[k])
+            contour_true_stats.update(e_true)
+    motion = slice(start + d, end + d + 1)
+    tracking_stats = {a: RunningStatistics() for a in axes}
+    for i, a in enumerate(axes):
+        tracking_stats[a].extend(e_tracking[motion, i])
+    metrics = error_report(contour_stats, tracking_stats)
+    metrics["contour_error_true_um"] = error_report(contour_true_stats)["contour_error_um"]
+    if record_before_ticks is not None:
+        first = max(start - int(record_before_ticks), d)
+        record_contour = RunningStatistics()
+        record_contour.extend(e_contour[first:])
+        record_tracking = {a: RunningStatistics() for a in axes}
+        for i, a in enumerate(axes):
+            record_tracking[a].extend(e_tracking[first:, i])
+        metrics["table2_error_um"] = error_report(record_contour, record_tracking)
+    w = int(rest_window_ticks)
+    windows = {"before": slice(max(start - w, 0), start), "after": slice(n - w, n)}
+    for key, position in (("rest_error_um", fb), ("rest_error_true_um", tr)):
+        metrics[key] = {
+            when: {a: float(np.mean(ref[s, i] - position[s, i])) * 1e3 for i, a in enumerate(axes)}
+            for when, s in windows.items()
+        }
+    return metrics, e_contour, e_contour_true, e_tracking
+
+
+def recording_metrics(
+    path: str | os.PathLike[str] | Recording,
+    toolpath: Toolpath,
+    delay_steps: int,
+    motion_start_tick: int | None = None,
+    motion_end_tick: int | None = None,
+    record_before_ticks: int | None = None,
+    rest_window_ticks: int = REST_WINDOW_TICKS,
+) -> dict:
+    """Metrics of a recording, as `cnc sim` reports them (µm); see :func:`metrics_from_arrays`.
+
+    ``path`` is a recording (file or bag directory) or a :class:`Recording`. The motion ticks default
+    to the recording's ``/cnc/program_info``. Raises ``ValueError`` when they are unknown or when a
+    tick of the program lacks its reference, feedback or true state.
+    """
+    rec = path if isinstance(path, Recording) else read_recording(path)
+    info = rec.program_info or {}
+    start = motion_start_tick if motion_start_tick is not None else info.get("motion_start_tick")
+    end = motion_end_tick if motion_end_tick is not None else info.get("motion_end_tick")
+    if start is None or end is None:
+        raise ValueError("motion ticks unknown: pass them or record /cnc/program_info")
+    n = rec.ticks
+    xy = [rec.axes.index(a) for a in PATH_AXES]
+    fb = rec.feedback_position_mm[:, xy]
+    tr = rec.true_position_mm[:, xy]
+    ref = rec.reference_mm[:n]
+    for name, arr in (("reference", ref), ("feedback", fb), ("true state", tr)):
+        missing = np.flatnonzero(np.isnan(arr).any(axis=1))
+        if missing.size:
+            raise ValueError(f"{missing.size} ticks have no {name} (first: tick {int(missing[0])})")
+    return metrics_from_arrays(
+        toolpath, ref, fb, tr, delay_steps, int(start), int(end), record_before_ticks, rest_window_ticks
+    )

@@ -1,0 +1,229 @@
+"""Topic-level test of the monitor node (a subprocess) fed with synthetic feedback."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import Vector3Stamped  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from cnc_interpolator.toolpath import paper_circle  # noqa: E402
+from contour_monitor.analysis import metrics_from_arrays  # noqa: E402
+
+BIN = Path(sys.executable).parent
+
+
+class Graph:
+    """A test node on its own domain plus node processes started with the same environment."""
+
+    def __init__(self, domain_id: int, tmp_path: Path) -> None:
+        assert 60 <= domain_id <= 79
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.tmp = tmp_path
+        self.procs: list[subprocess.Popen] = []
+        self.closed = False
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("test_driver", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def start(self, executable: str, *args: str) -> subprocess.Popen:
+        log = open(self.tmp / f"{executable}-{len(self.procs)}.log", "w")  # noqa: SIM115
+        p = subprocess.Popen(
+            [str(BIN / executable), "--ros-args", *args],
+            env=self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        self.procs.append(p)
+        return p
+
+    def spin_until(self, predicate, timeout: float = 10.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+        client = self.node.create_client(srv_type, name)
+        assert self.spin_until(client.service_is_ready, timeout), f"service {name} not available"
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout), f"no answer from {name}"
+        return future.result()
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        for p in self.procs:
+            if p.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.pid, signal.SIGKILL)
+            p.wait(timeout=5)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def graph(request, tmp_path):
+    g = Graph(request.param, tmp_path)
+    try:
+        yield g
+    finally:
+        g.close()
+
+
+def _stamp(msg, k: int) -> None:
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+
+
+def _tick(msg) -> int:
+    return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("graph", [65], indirect=True)
+def test_radial_offset_gives_contour_error(graph):
+    n, start, end, d = 400, 60, 340, 2
+    offset_mm = 0.030
+    g = graph
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    latched = QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
+    info_pub = g.node.create_publisher(
+        String,
+        "/cnc/program_info",
+        QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        ),
+    )
+    ref_pub = g.node.create_publisher(JointState, "/cnc/reference", latched)
+    fb_pub = g.node.create_publisher(JointState, "/drive/feedback", reliable)
+    true_pub = g.node.create_publisher(JointState, "/drive/true_state", reliable)
+    contour: list[Vector3Stamped] = []
+    tracking: list[JointState] = []
+    stats: list[DiagnosticArray] = []
+    g.node.create_subscription(Vector3Stamped, "/monitor/contour_error", contour.append, reliable)
+    g.node.create_subscription(JointState, "/monitor/tracking_error", tracking.append, reliable)
+    g.node.create_subscription(DiagnosticArray, "/monitor/statistics", stats.append, reliable)
+    info = {
+        "path": "circle",
+        "sample_period_s": 0.001,
+        "started": True,
+        "start_tick": 0,
+        "num_samples": n,
+        "motion_start_tick": start,
+        "motion_end_tick": end,
+    }
+    info_pub.publish(String(data=json.dumps(info)))
+    g.start(
+        "monitor",
+        "-p",
+        "path:=circle",
+        "-p",
+        f"delay_steps:={d}",
+        "-p",
+        "statistics_period_ticks:=100",
+        "-p",
+        "record_before_s:=0.02",
+        "-p",
+        "rest_window_ticks:=10",
+    )
+    pubs = (ref_pub, fb_pub, true_pub)
+    assert g.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 15.0)
+    g.spin_until(lambda: False, 0.5)  # let the monitor's publishers match our subscriptions too
+
+    R = 35.0
+    ref_mm = np.empty((n, 2))
+    fb_mm = np.empty((n, 2))
+    for k in range(n):
+        phase = 2 * math.pi * min(max(k - start, 0), end - start) / (end - start)
+        angle = -math.pi / 2 + phase  # from the bottom, counter-clockwise
+        ref_mm[k] = (R * math.cos(angle), R * math.sin(angle))
+        lag = angle - 0.002  # the table lags along the path and sits 30 µm outside
+        fb_mm[k] = ((R + offset_mm) * math.cos(lag), (R + offset_mm) * math.sin(lag))
+    ref_m = (ref_mm * 1e-3).tolist()
+    fb_m = (fb_mm * 1e-3).tolist()
+    for k in range(n):
+        m = JointState(name=["x", "y"], position=ref_m[k], velocity=[0.0, 0.0])
+        _stamp(m, k)
+        ref_pub.publish(m)
+        f = JointState(name=["x", "y"], position=fb_m[k], velocity=[0.0, 0.0])
+        _stamp(f, k)
+        fb_pub.publish(f)
+        t = JointState(name=["x", "y"], position=fb_m[k], velocity=[0.0, 0.0], effort=[0.0, 0.0])
+        _stamp(t, k)
+        true_pub.publish(t)
+        if k % 50 == 0:
+            g.executor.spin_once(timeout_sec=0.0)
+    assert g.spin_until(
+        lambda: (
+            len(contour) >= n
+            and len(tracking) >= n - d
+            and any(s.status[0].message == "final" for s in stats)
+        ),
+        15.0,
+    ), (len(contour), len(tracking), len(stats))
+
+    assert [_tick(m) for m in contour] == list(range(n))
+    for m in contour:
+        assert m.vector.x == pytest.approx(30e-6, abs=1e-12)
+        assert m.vector.y == pytest.approx(30e-6, abs=1e-12)
+        assert m.vector.z == 0.0
+    assert [_tick(m) for m in tracking] == list(range(d, n))
+    for m in tracking:
+        k = _tick(m)
+        expected = [(ref_mm[k - d, i] - fb_mm[k, i]) * 1e-3 for i in range(2)]
+        assert list(m.position) == pytest.approx(expected, abs=1e-15)
+        assert list(m.name) == ["x", "y"]
+
+    final = next(s for s in stats if s.status[0].message == "final")
+    assert _tick(final) == n - 1
+    by_name = {s.name: {kv.key: kv.value for kv in s.values} for s in final.status}
+    assert float(by_name["contour_error"]["max_um"]) == pytest.approx(30.0, abs=1e-6)
+    assert float(by_name["contour_error"]["rms_um"]) == pytest.approx(30.0, abs=1e-6)
+    assert int(by_name["contour_error"]["count"]) == end + d - start + 1
+    assert int(by_name["tracking_error_x"]["count"]) == end - start + 1
+    # The final numbers are exactly the engine's (the shared window computation of analysis.py).
+    expected = metrics_from_arrays(
+        paper_circle(), ref_mm * 1e-3 * 1e3, fb_mm * 1e-3 * 1e3, fb_mm * 1e-3 * 1e3, d, start, end, 20, 10
+    )
+    assert float(by_name["contour_error"]["max_um"]) == expected["contour_error_um"]["max"]
+    assert float(by_name["contour_error"]["rms_um"]) == expected["contour_error_um"]["rms"]
+    for a in ("x", "y"):
+        assert float(by_name[f"tracking_error_{a}"]["max_um"]) == expected["tracking_error_um"][a]["max"]
+        assert float(by_name[f"tracking_error_{a}"]["rms_um"]) == expected["tracking_error_um"][a]["rms"]
+        assert (
+            float(by_name[f"table2_tracking_error_{a}"]["rms_um"])
+            == expected["table2_error_um"]["tracking_error_um"][a]["rms"]
+        )
+        for when in ("before", "after"):
+            assert float(by_name["monitor"][f"rest_{when}_{a}_um"]) == expected["rest_error_um"][when][a]
+    assert (
+        float(by_name["table2_contour_error"]["rms_um"])
+        == expected["table2_error_um"]["contour_error_um"]["rms"]
+    )
+    periodic = [s for s in stats if s.status[0].message == "running"]
+    assert [_tick(s) for s in periodic] == [99, 199, 299]
