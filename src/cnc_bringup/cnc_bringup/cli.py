@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -115,6 +116,78 @@ def _run_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    from axis_servo.controller import STRATEGY_NAMES
+
+    p = sub.add_parser("run", help="run a program through the ROS 2 node graph, one process per node")
+    p.add_argument("--path", default="circle", help="circle, diamond, or a G-code file (.ngc)")
+    p.add_argument(
+        "--strategy", default=None, choices=STRATEGY_NAMES, help="default: the configuration's switches"
+    )
+    p.add_argument("--cutting", action="store_true", help="apply the Section 5.2 milling force")
+    p.add_argument("--seed", type=int, default=0, help="seed of the plant's random generator")
+    p.add_argument(
+        "--record", type=Path, default=None, metavar="FILE.mcap", help="keep the MCAP recording here"
+    )
+    p.add_argument(
+        "--clock", choices=("lockstep", "wall"), default="lockstep", help="lockstep (default) or 1 kHz wall"
+    )
+    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(run=_run_graph)
+
+
+def _run_graph(args: argparse.Namespace) -> int:
+    from .graph import GraphError, GraphRunner
+    from .reports import format_run
+
+    config = load_config(args.config)
+    if args.record is not None and args.record.exists():
+        print(f"cnc run: {args.record} exists; refusing to overwrite a recording", file=sys.stderr)
+        return 2
+    runner = GraphRunner(
+        config,
+        args.path,
+        _strategy_or_default(args, config),
+        seed=args.seed,
+        cutting=args.cutting,
+        record=args.record,
+        clock_mode=args.clock,
+        progress=not args.no_progress,
+    )
+    try:
+        result = runner.run()
+    except GraphError as exc:
+        print(f"cnc run: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(result.summary) if args.json else format_run(result.summary))
+    return 0
+
+
+def _add_params(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("params", help="write the nodes' ROS parameter file generated from the configuration")
+    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+    p.add_argument("--path", default="circle", help="program the interpolator and monitor are set up for")
+    p.add_argument("--output", type=Path, default=None, help="file to write (default: stdout)")
+    p.set_defaults(run=_run_params)
+
+
+def _run_params(args: argparse.Namespace) -> int:
+    from .engine import Engine
+    from .node_parameters import node_parameters, parameter_file_text
+
+    config = load_config(args.config)
+    start = Engine(config, args.path, config.default_strategy().name).interpolator.position_mm[0]
+    params = node_parameters(config, path=args.path, start_mm=(float(start[0]), float(start[1])))
+    text = parameter_file_text(params)
+    if args.output is None:
+        sys.stdout.write(text)
+    else:
+        args.output.write_text(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cnc", description="CNC feed-drive emulator (Erkorkmaz & Altintas 2001)"
@@ -123,13 +196,23 @@ def build_parser() -> argparse.ArgumentParser:
     _add_design(sub)
     _add_sim(sub)
     _add_compare(sub)
+    _add_run(sub)
+    _add_params(sub)
     return parser
+
+
+def _terminate(signum, frame):  # SIGTERM ends a run as Ctrl-C does: processes are stopped on the way out
+    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.run(args)
+    except KeyboardInterrupt:
+        print(f"cnc {args.command}: interrupted", file=sys.stderr)
+        return 130
     except ConfigError as exc:
         print(f"cnc {args.command}: configuration error: {exc}", file=sys.stderr)
         return 2

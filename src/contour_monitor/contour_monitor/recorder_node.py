@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import heapq
 import importlib
+import json
 import signal
 import struct
 import sys
@@ -66,6 +67,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
 
 from contour_monitor.mcap_writer import Ros2McapWriter, qos_profiles_yaml
 
@@ -96,7 +98,7 @@ CONTRACT_TOPICS: dict[str, tuple[str, str, int]] = {
 }
 #: Recorded from the start unless the ``topics`` parameter says otherwise.
 DEFAULT_TOPICS = (*CONTRACT_TOPICS, "/diagnostics")
-_NEVER_DISCOVERED = frozenset({"/rosout", "/parameter_events"})
+_NEVER_DISCOVERED = frozenset({"/rosout", "/parameter_events", "/recorder/progress"})
 
 
 def message_class(type_name: str) -> type:
@@ -430,6 +432,13 @@ class RecorderNode(Node):
             float(self.get_parameter("discovery_period_s").value), self._discover_topics
         )
         self._discover_topics()
+        # How many messages of each topic arrived so far, for a runner that must not stop the publishers
+        # before the recorder has what they sent (a reliable writer's unacknowledged samples die with it).
+        self._progress = self.create_publisher(String, "~/progress", 10)
+        self._progress_timer = self.create_timer(0.2, self._publish_progress)
+
+    def _publish_progress(self) -> None:
+        self._progress.publish(String(data=json.dumps(self.counts())))
 
     # -- subscriptions --------------------------------------------------------------------------------
     def _add(self, topic: str, type_name: str, qos_text: str, transient_local: bool, reliable: bool) -> None:

@@ -1,0 +1,400 @@
+"""`cnc run`: the node graph, every node its own process over DDS, run to the end of a program.
+
+The runner starts the recorder, monitor, interpolator, one servo per axis and the plant (the plant
+last: it waits for its peers before the first tick), follows `/clock` for progress, and when the plant
+has run the program's ticks shuts every process down (SIGINT, then SIGKILL of the process group after a
+grace period). The metrics come from the recording through the same code as `cnc sim`
+(:meth:`cnc_bringup.engine.Engine.evaluate`), so the two reports are comparable key for key.
+
+There is no `launch` or `ros2` CLI on PyPI; this module does what `ros2 launch cnc_bringup
+cnc.launch.py` does in a full ROS install, with the processes' lifetimes under its control.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .config import MachineConfig
+from .engine import Engine
+from .node_parameters import node_parameters, write_parameter_file
+
+#: Node executables: (package, executable).
+EXECUTABLES = {
+    "recorder": ("contour_monitor", "recorder"),
+    "monitor": ("contour_monitor", "monitor"),
+    "interpolator": ("cnc_interpolator", "interpolator"),
+    "servo": ("axis_servo", "servo"),
+    "plant": ("drive_plant_sim", "plant"),
+}
+
+
+class GraphError(RuntimeError):
+    """The graph could not run the program (a node faulted, an executable is missing, a timeout)."""
+
+
+def find_executable(package: str, executable: str) -> str:
+    """The node executable: beside this Python (the .venv), else in a colcon install (lib/<package>/)."""
+    beside = Path(sys.executable).parent / executable
+    if beside.is_file():
+        return str(beside)
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        candidate = Path(prefix) / "lib" / package / executable
+        if prefix and candidate.is_file():
+            return str(candidate)
+    found = shutil.which(executable)
+    if found:
+        return found
+    raise GraphError(
+        f"executable {executable!r} of package {package!r} not found (is the workspace installed?)"
+    )
+
+
+def pick_domain_id() -> int:
+    """ROS_DOMAIN_ID from the environment, else a random one, so that parallel runs do not cross-talk."""
+    value = os.environ.get("ROS_DOMAIN_ID")
+    if value:
+        return int(value)
+    return random.SystemRandom().randint(110, 200)
+
+
+@dataclass
+class ChildProcess:
+    name: str
+    popen: subprocess.Popen
+    log_path: Path
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            text = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join(text[-lines:])
+
+
+@dataclass
+class GraphRun:
+    """Outcome of one `cnc run`."""
+
+    summary: dict[str, Any]
+    recording: Path | None
+    logs: dict[str, Path] = field(default_factory=dict)
+
+
+class GraphRunner:
+    """Runs one program through the node graph.
+
+    Parameters
+    ----------
+    config, path, strategy, seed, cutting
+        As for :class:`cnc_bringup.engine.Engine`.
+    record
+        Where to write the MCAP recording; a temporary file (deleted afterwards) when None.
+    clock_mode
+        ``"lockstep"`` (default) or ``"wall"`` (1 kHz wall timer on the plant).
+    progress
+        Draw a progress bar of simulated time on stderr.
+    """
+
+    #: Seconds to wait for discovery and the first tick.
+    START_TIMEOUT_S = 60.0
+    #: Seconds to wait, after the last tick, for the recorder to receive everything.
+    DRAIN_TIMEOUT_S = 120.0
+    #: Seconds each process gets to exit after SIGINT before its group is killed.
+    GRACE_S = 10.0
+
+    def __init__(
+        self,
+        config: MachineConfig,
+        path: str,
+        strategy: str,
+        *,
+        seed: int = 0,
+        cutting: bool = False,
+        record: Path | None = None,
+        clock_mode: str = "lockstep",
+        progress: bool = True,
+        domain_id: int | None = None,
+    ) -> None:
+        self.config = config
+        self.engine = Engine(config, path, strategy, seed=seed, cutting=cutting)
+        self.path, self.strategy, self.seed, self.cutting = path, strategy, seed, cutting
+        self.record = record
+        self.clock_mode = clock_mode
+        self.progress = progress
+        self.domain_id = pick_domain_id() if domain_id is None else domain_id
+        self.children: list[ChildProcess] = []
+
+    @property
+    def ticks(self) -> int:
+        return self.engine.interpolator.num_samples
+
+    def _env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+        env["PYTHONUNBUFFERED"] = "1"
+        return env
+
+    def _start(self, name: str, kind: str, args: list[str], workdir: Path) -> None:
+        package, exe = EXECUTABLES[kind]
+        log = workdir / f"{name}.log"
+        with open(log, "wb") as out:
+            popen = subprocess.Popen(
+                [find_executable(package, exe), *args],
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                env=self._env(),
+                start_new_session=True,  # its own process group: we can signal it and all it starts
+            )
+        self.children.append(ChildProcess(name, popen, log))
+
+    def stop_all(self) -> None:
+        """SIGINT every child (the recorder last, so it drains), then SIGKILL what is left."""
+        order = [c for c in self.children if c.name != "recorder"] + [
+            c for c in self.children if c.name == "recorder"
+        ]
+        for group in ([c for c in order if c.name != "recorder"], [c for c in order if c.name == "recorder"]):
+            for c in group:
+                if c.popen.poll() is None:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.killpg(c.popen.pid, signal.SIGINT)
+            deadline = time.monotonic() + self.GRACE_S
+            for c in group:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+        for c in self.children:
+            if c.popen.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(c.popen.pid, signal.SIGKILL)
+                c.popen.wait()
+
+    def run(self) -> GraphRun:
+        """Start the graph, run the program, stop the graph, and report."""
+        workdir = Path(tempfile.mkdtemp(prefix="cnc-run-"))
+        recording = self.record if self.record is not None else workdir / "run.mcap"
+        if recording.exists():
+            raise GraphError(f"{recording} exists: refusing to overwrite a recording")
+        start_point = tuple(float(v) for v in self.engine.interpolator.position_mm[0])
+        axes = self.config.axis_names
+        params = node_parameters(
+            self.config,
+            path=self.path,
+            strategy=self.strategy,
+            seed=self.seed,
+            cutting=self.cutting,
+            ticks=self.ticks,
+            start_mm=start_point,
+            clock_mode=self.clock_mode,
+            wait_for_subscribers=len(axes) + 2,
+        )
+        params_file = write_parameter_file(params, workdir / "nodes.yaml")
+        ros = ["--ros-args", "--params-file", str(params_file)]
+        import rclpy
+
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=self.domain_id)
+        watcher = None
+        try:
+            watcher = _ClockWatcher(context, self.config.sample_period_s)
+            self._start("recorder", "recorder", ["--ros-args", "-p", f"output:={recording}"], workdir)
+            self._start("monitor", "monitor", ros, workdir)
+            self._start("interpolator", "interpolator", ros, workdir)
+            for a in axes:
+                self._start(
+                    f"servo_{a}", "servo", [*ros, "-r", f"__ns:=/axis_{a}", "-p", f"axis:={a}"], workdir
+                )
+            self._start("plant", "plant", ros, workdir)
+            wall_s = self._follow(watcher)
+            diagnostics = watcher.diagnostics
+        finally:
+            self.stop_all()
+            if watcher is not None:
+                watcher.destroy()
+            rclpy.shutdown(context=context)
+        failed = [c for c in self.children if c.popen.returncode not in (0, -signal.SIGINT, 130)]
+        if failed:
+            c = failed[0]
+            raise GraphError(f"{c.name} exited with {c.popen.returncode}:\n{c.tail()}")
+        summary = self._report(recording, wall_s, diagnostics)
+        logs = {c.name: c.log_path for c in self.children}
+        if self.record is None:
+            recording.unlink(missing_ok=True)
+            return GraphRun(summary, None, logs)
+        return GraphRun(summary, recording, logs)
+
+    def _follow(self, watcher: _ClockWatcher) -> float:
+        """Spin until the plant's clock reaches the end; returns the wall time of the ticks."""
+        end_tick = self.ticks
+        started = time.monotonic()
+        bar = _ProgressBar(end_tick * self.config.sample_period_s, enabled=self.progress)
+        while watcher.last_tick < end_tick:
+            watcher.spin_once(0.05)
+            for c in self.children:
+                if c.popen.poll() is not None:
+                    raise GraphError(f"{c.name} exited early with {c.popen.returncode}:\n{c.tail()}")
+            if watcher.first_wall is None and time.monotonic() - started > self.START_TIMEOUT_S:
+                raise GraphError(f"no /clock within {self.START_TIMEOUT_S:.0f} s: the graph did not start")
+            bar.update(max(watcher.last_tick, 0) * self.config.sample_period_s, watcher.rtf())
+        bar.close()
+        wall = watcher.last_wall - watcher.first_wall
+        # Stop nothing until the recorder holds every tick of every per-tick topic: samples a reliable
+        # publisher has not yet delivered are lost when its process ends.
+        per_tick = ["/drive/feedback", "/drive/true_state", "/monitor/contour_error"]
+        per_tick += [f"/axis_{a}/{t}" for a in self.config.axis_names for t in ("command", "estimate")]
+        deadline = time.monotonic() + self.DRAIN_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if all(watcher.recorded.get(t, 0) >= end_tick for t in per_tick):
+                break
+            watcher.spin_once(0.05)
+        # Wall-clock mode reports its tick statistics on /diagnostics after the last tick.
+        if self.clock_mode == "wall":
+            deadline = time.monotonic() + 5.0
+            while not watcher.diagnostics and time.monotonic() < deadline:
+                watcher.spin_once(0.05)
+        return wall
+
+    def _report(self, recording: Path, wall_s: float, diagnostics: dict[str, str]) -> dict[str, Any]:
+        from contour_monitor.analysis import read_recording
+
+        rec = read_recording(recording, self.config.sample_period_s)
+        n = self.ticks
+        import numpy as np
+
+        def first(arr):
+            return (
+                arr[:n]
+                if len(arr) >= n
+                else np.vstack([arr, np.full((n - len(arr), *arr.shape[1:]), np.nan)])
+            )
+
+        fb = first(rec.feedback_position_mm)
+        dropped = int(np.sum(np.any(np.isnan(fb), axis=1)))
+        if dropped:
+            raise GraphError(f"{dropped} of {n} ticks have no /drive/feedback in {recording}")
+        time_s = np.arange(n) * self.config.sample_period_s
+        result = self.engine.evaluate(
+            time_s,
+            first(rec.reference_mm),
+            fb,
+            first(rec.feedback_velocity_rad_s),
+            first(rec.true_position_mm),
+            first(rec.true_velocity_rad_s),
+            first(rec.disturbance_torque_nm),
+            first(rec.command_v),
+            first(rec.estimate),
+        )
+        summary = result.summary()
+        sim_s = n * self.config.sample_period_s
+        summary.update(
+            {
+                "wall_s": wall_s,
+                "sim_s": sim_s,
+                "rtf": sim_s / wall_s if wall_s > 0 else float("inf"),
+                "dropped_ticks": dropped,
+                "clock": self.clock_mode,
+                "message_counts": rec.message_counts,
+                "domain_id": self.domain_id,
+            }
+        )
+        if diagnostics:
+            summary["tick_period"] = diagnostics
+        if self.record is not None:
+            summary["recording"] = str(recording)
+        return summary
+
+
+class _ClockWatcher:
+    """A small rclpy node of the runner: follows /clock and the plant's /diagnostics."""
+
+    def __init__(self, context, sample_period_s: float) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+
+        self.node = Node("cnc_run", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.period_ns = round(sample_period_s * 1e9)
+        self.last_tick = -1
+        self.first_wall: float | None = None
+        self.last_wall = 0.0
+        self.diagnostics: dict[str, str] = {}
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(Clock, "/clock", self._on_clock, qos)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, qos)
+        self.recorded: dict[str, int] = {}
+        self.node.create_subscription(String, "/recorder/progress", self._on_progress, 10)
+
+    def _on_progress(self, msg) -> None:
+        self.recorded = json.loads(msg.data)
+
+    def _on_clock(self, msg) -> None:
+        now = time.monotonic()
+        tick = (msg.clock.sec * 1_000_000_000 + msg.clock.nanosec + self.period_ns // 2) // self.period_ns
+        if self.first_wall is None:
+            self.first_wall = now
+        self.last_tick = max(self.last_tick, tick)
+        self.last_wall = now
+
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            if "tick" in status.name or "plant" in status.name:
+                self.diagnostics.update({kv.key: kv.value for kv in status.values})
+
+    def rtf(self) -> float:
+        if self.first_wall is None or self.last_wall <= self.first_wall:
+            return 0.0
+        return self.last_tick * self.period_ns * 1e-9 / (self.last_wall - self.first_wall)
+
+    def spin_once(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def destroy(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+class _ProgressBar:
+    """Simulated time on stderr: a bar on a terminal, a line every ~10 % otherwise."""
+
+    def __init__(self, total_s: float, enabled: bool) -> None:
+        self.total = total_s
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.last_decile = -1
+
+    def update(self, sim_s: float, rtf: float) -> None:
+        if not self.enabled:
+            return
+        frac = min(sim_s / self.total, 1.0) if self.total else 1.0
+        if self.tty:
+            width = 30
+            filled = int(frac * width)
+            sys.stderr.write(
+                f"\r[{'#' * filled}{'.' * (width - filled)}] {sim_s:6.3f}/{self.total:.3f} s sim, {rtf:4.2f}x"
+            )
+            sys.stderr.flush()
+        elif int(frac * 10) > self.last_decile:
+            self.last_decile = int(frac * 10)
+            print(f"cnc run: {sim_s:.3f}/{self.total:.3f} s simulated, {rtf:.2f}x real time", file=sys.stderr)
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            sys.stderr.write("\n")
