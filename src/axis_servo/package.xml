@@ -11,6 +11,14 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-control</exec_depend>
 
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>drive_plant_sim</exec_depend>
+
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from axis_servo.controller import AxisController, ControlStrategy
+from axis_servo.controller import AxisController, ControlStrategy, DacSettings
 from axis_servo.design import ServoDesign, design_servo
 from cnc_interpolator.gcode import load_gcode
 from cnc_interpolator.interpolator import Interpolator
@@ -145,7 +145,12 @@ class Engine:
             a: design_servo(config.axis_model_parameters(a), settings) for a in self.axes
         }
         self.controllers = {
-            a: AxisController(self.designs[a], self.strategy, config.friction_feedforward(a))
+            a: AxisController(
+                self.designs[a],
+                self.strategy,
+                config.friction_feedforward(a),
+                DacSettings(bits=config.axis(a)["dac_bits"], range_v=config.axis(a)["dac_range_v"]),
+            )
             for a in self.axes
         }
         model = CuttingForceModel(config.cutting_parameters()) if cutting else None
@@ -160,9 +165,12 @@ class Engine:
         start = self.interpolator.position_mm[0]
         offset = config.simulation["initial_offset_mm"]
         # The table starts short of the start point, as a previous positioning move would leave it.
-        self.plant.set_positions_mm({a: float(start[i]) - offset for i, a in enumerate(self.axes)})
+        # The plant node gets that position in metres, and each servo resets to the first reference it hears.
+        self.plant.set_positions_mm(
+            {a: _through_si(float(start[i]) - offset) for i, a in enumerate(self.axes)}
+        )
         for i, a in enumerate(self.axes):
-            self.controllers[a].reset(float(start[i]))
+            self.controllers[a].reset(_through_si(float(start[i])))
 
     @property
     def delay_steps(self) -> int:

@@ -81,7 +81,7 @@ def reference_qos(lookahead_ticks: int) -> QoSProfile:
     """QoS of ``/cnc/reference`` (docs/node_graph.md): reliable, transient local, depth 2 × lookahead."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=max(2 * int(lookahead_ticks), 100),
+        depth=max(2 * int(lookahead_ticks), 10000),
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )

@@ -169,9 +169,9 @@ class MonitorNode(Node):
         self.final_published = False
         self.last_tracking_m: tuple[float, float] | None = None
 
-        self._contour_pub = self.create_publisher(Vector3Stamped, "/monitor/contour_error", _qos(1000))
-        self._tracking_pub = self.create_publisher(JointState, "/monitor/tracking_error", _qos(1000))
-        self._stats_pub = self.create_publisher(DiagnosticArray, "/monitor/statistics", _qos(1000))
+        self._contour_pub = self.create_publisher(Vector3Stamped, "/monitor/contour_error", _qos(10000))
+        self._tracking_pub = self.create_publisher(JointState, "/monitor/tracking_error", _qos(10000))
+        self._stats_pub = self.create_publisher(DiagnosticArray, "/monitor/statistics", _qos(10000))
         self._contour_msg = Vector3Stamped()
         self._tracking_msg = JointState()
         self._tracking_msg.name = list(AXES)

@@ -1,0 +1,217 @@
+"""The floor set by the middleware: the lockstep message pattern of the graph with no computation.
+
+One "plant" process publishes ``/clock`` and ``/drive/feedback`` + ``/drive/true_state`` (JointState) for
+tick k and waits for ``/axis_x/command`` and ``/axis_y/command`` of tick k from two "servo" processes,
+which answer every feedback with a command (+ an ``estimate``), exactly the topics, types and QoS of the
+real nodes, through the same :class:`drive_plant_sim.lockstep.LockstepWaitSet` loop, but without the plant
+model or the controller. The tick rate of this graph bounds the real graph's from above.
+
+    .venv/bin/python bench/middleware_floor.py --ticks 3000 --repeats 5
+
+prints one JSON object: ticks per second and real-time factor (Ts = 1 ms) of each repeat and their median.
+It runs on its own ROS_DOMAIN_ID (``--domain``, default 40 + pid % 20) with
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and kills every process it starts (process groups).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import time
+
+AXES = ("x", "y")
+PERIOD_NS = 1_000_000
+
+
+def _stamp(msg, k: int) -> None:
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * PERIOD_NS, 1_000_000_000)
+
+
+def run_plant(ticks: int, timeout_s: float) -> int:
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from drive_plant_sim.lockstep import LockstepWaitSet
+    from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS
+
+    rclpy.init()
+    node = rclpy.create_node("floor_plant")
+    clock_pub = node.create_publisher(Clock, "/clock", LOCKSTEP_QOS)
+    fb_pub = node.create_publisher(JointState, "/drive/feedback", LOCKSTEP_QOS)
+    true_pub = node.create_publisher(JointState, "/drive/true_state", RECORD_QOS)
+    state = {"k": 0, "got": set()}
+
+    def on_command(axis: str, msg: JointState) -> None:
+        k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // PERIOD_NS
+        if k == state["k"]:
+            state["got"].add(axis)
+
+    subs = [
+        node.create_subscription(
+            JointState, f"/axis_{a}/command", lambda m, a=a: on_command(a, m), LOCKSTEP_QOS
+        )
+        for a in AXES
+    ]
+    clock, fb, tr = Clock(), JointState(name=list(AXES)), JointState(name=list(AXES))
+
+    def publish(k: int) -> None:
+        clock.clock.sec, clock.clock.nanosec = divmod(k * PERIOD_NS, 1_000_000_000)
+        clock_pub.publish(clock)
+        _stamp(fb, k)
+        tr.header.stamp = fb.header.stamp
+        fb.position = [0.0, 0.0]
+        fb.velocity = [0.0, 0.0]
+        tr.position = [0.0, 0.0]
+        tr.velocity = [0.0, 0.0]
+        tr.effort = [0.0, 0.0]
+        fb_pub.publish(fb)
+        true_pub.publish(tr)
+
+    with LockstepWaitSet(node, subs) as loop:
+        matched = loop.spin_until(
+            lambda: (
+                fb_pub.get_subscription_count() >= len(AXES)
+                and all(s.get_publisher_count() >= 1 for s in subs)
+            ),
+            timeout_s,
+        )
+        if not matched:
+            print(json.dumps({"error": "servos not matched"}), flush=True)
+            return 3
+        time.sleep(0.5)  # let the other side's discovery settle too
+        t0 = time.perf_counter()
+        for k in range(ticks):
+            state["k"] = k
+            state["got"] = set()
+            publish(k)
+            if not loop.spin_until(lambda: len(state["got"]) == len(AXES), timeout_s):
+                print(json.dumps({"error": f"no command for tick {k}"}), flush=True)
+                return 3
+        wall = time.perf_counter() - t0
+        clock.clock.sec, clock.clock.nanosec = divmod(ticks * PERIOD_NS, 1_000_000_000)
+        clock_pub.publish(clock)
+    print(json.dumps({"ticks": ticks, "wall_s": wall}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def run_servo(axis: str) -> int:
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from drive_plant_sim.lockstep import LockstepShutdown, LockstepWaitSet
+    from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS
+
+    rclpy.init()
+    node = rclpy.create_node("floor_servo", namespace=f"/axis_{axis}")
+    cmd_pub = node.create_publisher(JointState, "command", LOCKSTEP_QOS)
+    est_pub = node.create_publisher(JointState, "estimate", RECORD_QOS)
+    cmd, est = JointState(name=[axis]), JointState(name=[axis])
+
+    def on_feedback(msg: JointState) -> None:
+        cmd.header.stamp = msg.header.stamp
+        est.header.stamp = msg.header.stamp
+        cmd.effort = [0.0]
+        est.position, est.velocity, est.effort = [0.0], [0.0], [0.0]
+        cmd_pub.publish(cmd)
+        est_pub.publish(est)
+
+    sub = node.create_subscription(JointState, "/drive/feedback", on_feedback, LOCKSTEP_QOS)
+    try:
+        with LockstepWaitSet(node, [sub]) as loop:
+            while True:
+                loop.dispatch(1.0)
+    except (KeyboardInterrupt, LockstepShutdown):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _kill(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGINT)
+    deadline = time.monotonic() + 3.0
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def one_repeat(ticks: int, env: dict[str, str], timeout_s: float) -> float:
+    me = [sys.executable, os.path.abspath(__file__)]
+    procs: list[subprocess.Popen] = []
+    try:
+        for a in AXES:
+            procs.append(
+                subprocess.Popen([*me, "--role", "servo", "--axis", a], env=env, start_new_session=True)
+            )
+        plant = subprocess.Popen(
+            [*me, "--role", "plant", "--ticks", str(ticks), "--timeout", str(timeout_s)],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        procs.append(plant)
+        out, _ = plant.communicate(timeout=timeout_s + ticks * 0.01 + 30)
+        result = json.loads(out.strip().splitlines()[-1])
+        if "error" in result:
+            raise RuntimeError(result["error"])
+        return float(result["wall_s"])
+    finally:
+        _kill(procs)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=3000)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--domain", type=int, default=40 + os.getpid() % 20)
+    parser.add_argument("--timeout", type=float, default=20.0, help="peer timeout (s)")
+    parser.add_argument("--role", choices=("main", "plant", "servo"), default="main", help=argparse.SUPPRESS)
+    parser.add_argument("--axis", default="x", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.role == "plant":
+        return run_plant(args.ticks, args.timeout)
+    if args.role == "servo":
+        return run_servo(args.axis)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    walls = [one_repeat(args.ticks, env, args.timeout) for _ in range(args.repeats)]
+    rates = [args.ticks / w for w in walls]
+    rtf = [r * PERIOD_NS * 1e-9 for r in rates]
+    print(
+        json.dumps(
+            {
+                "benchmark": "middleware_floor",
+                "ticks": args.ticks,
+                "repeats": args.repeats,
+                "ros_domain_id": args.domain,
+                "rmw": os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)"),
+                "cpus": os.cpu_count(),
+                "ticks_per_s": [round(r, 1) for r in rates],
+                "real_time_factor": [round(x, 3) for x in rtf],
+                "median_ticks_per_s": round(statistics.median(rates), 1),
+                "median_real_time_factor": round(statistics.median(rtf), 3),
+            },
+            indent=2,
+        )
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""The fast lockstep loop: one reused rcl wait set, messages taken directly, no executor on the hot path.
+
+Measured on the development machine (plant + two servo processes exchanging JointState every tick, no
+computation): ``rclpy.spin_once`` loop 1.2x real time, ``SingleThreadedExecutor.spin`` with callbacks 1.4x,
+one reused wait set with direct ``take_message`` 2.9x (the EventsExecutor hung). :class:`LockstepWaitSet`
+is that third variant, packaged so that a node stays an ordinary rclpy node:
+
+* the subscriptions to watch are registered once; :meth:`LockstepWaitSet.dispatch` waits on them (one
+  ``rcl_wait``), takes every message that is ready and hands it to the subscription's own callback, so the
+  node code is the same whether it runs under ``rclpy.spin(node)`` or under this loop;
+* the node's services (parameter services, any ``std_srvs`` service) are in the same wait set; when one is
+  ready the node's normal executor is spun with a zero timeout, so ``ros2 param set`` and services keep
+  working at no cost per tick. Every ``executor_every`` dispatches the executor is also spun once anyway
+  (timers, anything else); a message the executor takes goes to the same callback, so nothing is lost;
+* the rclpy signal guard condition is in the wait set too: SIGINT/SIGTERM (rclpy installs handlers for
+  both at ``rclpy.init``) wake the wait at once and :class:`LockstepShutdown` is raised;
+* :meth:`LockstepWaitSet.spin_until` gives the peer timeout: it returns False when the condition did not
+  become true within the timeout, and the caller faults naming what is missing.
+
+This uses rclpy's internal pybind API (``rclpy.impl.implementation_singleton.rclpy_implementation``), as
+``rclpy.wait_for_message`` and the executors do; signatures checked against rclpy of ROS 2 Jazzy.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable, Sequence
+
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
+
+__all__ = ["LockstepShutdown", "LockstepWaitSet", "stamp_to_tick", "tick_to_stamp"]
+
+
+class LockstepShutdown(Exception):  # noqa: N818 - not an error: a request to stop
+    """The context was shut down (Ctrl-C, SIGTERM, ``rclpy.shutdown``) while waiting."""
+
+
+def tick_to_stamp(tick: int, period_ns: int) -> tuple[int, int]:
+    """``(sec, nanosec)`` of tick k for a period of ``period_ns`` nanoseconds (exact integer arithmetic)."""
+    ns = tick * period_ns
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def stamp_to_tick(sec: int, nanosec: int, period_ns: int) -> int:
+    """The tick a header stamp belongs to (nearest multiple of the period)."""
+    ns = sec * 1_000_000_000 + nanosec
+    return (ns + period_ns // 2) // period_ns
+
+
+class LockstepWaitSet:
+    """One wait set over fixed subscriptions (+ the node's services), reused for every wait.
+
+    Parameters
+    ----------
+    node
+        The node owning the subscriptions.
+    subscriptions
+        Subscriptions whose messages the loop takes directly; each message is passed to
+        ``subscription.callback``.
+    executor
+        Executor used for services and parameters (a SingleThreadedExecutor with ``node`` added when
+        omitted). It is only ever spun with a zero timeout from this thread.
+    executor_every
+        Spin the executor once (timeout 0) every this many dispatches even when no service is ready
+        (0: only when a service or the wake guard is ready).
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        subscriptions: Sequence[Subscription],
+        executor: Executor | None = None,
+        executor_every: int = 1000,
+    ) -> None:
+        self.node = node
+        self.context = node.context
+        self.subscriptions = list(subscriptions)
+        if executor is None:
+            executor = SingleThreadedExecutor(context=self.context)
+            executor.add_node(node)
+        self.executor = executor
+        self.executor_every = int(executor_every)
+        self._services = list(node.services)
+        self._sigint_gc = SignalHandlerGuardCondition(context=self.context)
+        #: Trigger this (from any thread) to have the executor spun at the next wait.
+        self.wake_guard = GuardCondition(None, None, context=self.context)
+        self._wait_set = _rclpy.WaitSet(
+            len(self.subscriptions), 2, 0, 0, len(self._services), 0, self.context.handle
+        )
+        self._count = 0
+        self.messages_taken = 0
+
+    def close(self) -> None:
+        """Release the guard conditions (the wait set itself is freed with this object)."""
+        for gc in (self._sigint_gc, self.wake_guard):
+            with contextlib.suppress(Exception):  # already gone at shutdown
+                gc.destroy()
+
+    def __enter__(self) -> LockstepWaitSet:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _check_context(self) -> None:
+        if not self.context.ok():
+            raise LockstepShutdown("context shut down")
+
+    def spin_executor(self, callbacks: int = 5) -> None:
+        """Run ready executor work (services, parameters, timers): ``callbacks`` zero-timeout spins."""
+        for _ in range(callbacks):
+            self.executor.spin_once(timeout_sec=0.0)
+
+    def dispatch(self, timeout_s: float | None) -> int:
+        """Wait up to ``timeout_s`` (None: forever) and run the callbacks of every message ready.
+
+        Returns
+        -------
+        int
+            Number of messages taken and dispatched (0 on timeout).
+
+        Raises
+        ------
+        LockstepShutdown
+            When the context is shut down (signal or ``rclpy.shutdown``).
+        """
+        self._check_context()
+        ws = self._wait_set
+        ws.clear_entities()
+        subs = self.subscriptions
+        for sub in subs:
+            ws.add_subscription(sub.handle)
+        for srv in self._services:
+            ws.add_service(srv.handle)
+        ws.add_guard_condition(self._sigint_gc.handle)
+        ws.add_guard_condition(self.wake_guard.handle)
+        timeout_ns = -1 if timeout_s is None else max(0, int(timeout_s * 1e9))
+        with self.context.handle:
+            ws.wait(timeout_ns)
+        self._check_context()
+        taken = 0
+        for index, sub in enumerate(subs):
+            if not ws.is_ready("subscription", index):
+                continue
+            handle = sub.handle
+            callback = sub.callback
+            msg_type = sub.msg_type
+            raw = sub.raw
+            while True:
+                with handle:
+                    info = handle.take_message(msg_type, raw)
+                if info is None:
+                    break
+                taken += 1
+                callback(info[0])
+        self.messages_taken += taken
+        self._count += 1
+        guards = ws.get_ready_entities("guard_condition")
+        if guards:
+            if self._sigint_gc.handle.pointer in guards:
+                raise LockstepShutdown("signal received")
+            self.spin_executor()
+        elif self._services and ws.get_ready_entities("service"):
+            self.spin_executor()
+        elif self.executor_every > 0 and self._count % self.executor_every == 0:
+            self.executor.spin_once(timeout_sec=0.0)
+        return taken
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float | None, poll_s: float = 0.1) -> bool:
+        """Dispatch until ``condition()`` is true; False when ``timeout_s`` (None: no limit) ran out first.
+
+        ``condition`` is checked before the first wait and after every wake-up; ``poll_s`` bounds each
+        wait so that conditions that do not come with a message (e.g. graph matching) are seen too.
+        """
+        if condition():
+            return True
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            if deadline is None:
+                wait = poll_s
+            else:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    return condition()
+                wait = min(poll_s, remaining)
+            self.dispatch(wait)
+            if condition():
+                return True

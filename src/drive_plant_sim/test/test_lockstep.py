@@ -1,0 +1,120 @@
+"""LockstepWaitSet alone: two tiny nodes in one process exchanging messages, timeouts, executor work."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_msgs.msg import Int64  # noqa: E402
+
+from drive_plant_sim.lockstep import (  # noqa: E402
+    LockstepShutdown,
+    LockstepWaitSet,
+    stamp_to_tick,
+    tick_to_stamp,
+)
+
+DOMAIN = 40
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@pytest.fixture
+def context(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN))
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN)
+    try:
+        yield ctx
+    finally:
+        ctx.try_shutdown()
+
+
+def _pair(context):
+    a = rclpy.create_node("lockstep_a", context=context)
+    b = rclpy.create_node("lockstep_b", context=context)
+    pub = a.create_publisher(Int64, "/lockstep_test", QOS)
+    got: list[int] = []
+    sub = b.create_subscription(Int64, "/lockstep_test", lambda m: got.append(m.data), QOS)
+    return a, b, pub, sub, got
+
+
+def test_stamp_conversion_is_exact():
+    assert tick_to_stamp(0, 1_000_000) == (0, 0)
+    assert tick_to_stamp(1234, 1_000_000) == (1, 234_000_000)
+    for k in (0, 1, 999, 1000, 123456789):
+        assert stamp_to_tick(*tick_to_stamp(k, 1_000_000), 1_000_000) == k
+        assert stamp_to_tick(*tick_to_stamp(k, 250_000), 250_000) == k
+
+
+def test_messages_are_taken_in_order_by_the_subscription_callback(context):
+    a, b, pub, sub, got = _pair(context)
+    with LockstepWaitSet(b, [sub]) as loop:
+        assert loop.spin_until(lambda: pub.get_subscription_count() == 1, 10.0)
+        # Ping-pong: one message per "tick", the next only once the previous has been taken.
+        for k in range(200):
+            pub.publish(Int64(data=k))
+            assert loop.spin_until(lambda k=k: len(got) == k + 1, 5.0), f"message {k} not received"
+        # A burst: several messages ready at one wake-up are all taken, in order.
+        for k in range(200, 250):
+            pub.publish(Int64(data=k))
+        assert loop.spin_until(lambda: len(got) == 250, 5.0)
+        assert loop.messages_taken == 250
+    assert got == list(range(250))
+    a.destroy_node()
+    b.destroy_node()
+
+
+def test_spin_until_times_out(context):
+    _, b, _, sub, got = _pair(context)
+    with LockstepWaitSet(b, [sub]) as loop:
+        t0 = time.monotonic()
+        assert not loop.spin_until(lambda: bool(got), 0.3)
+        assert 0.25 < time.monotonic() - t0 < 2.0
+        assert loop.dispatch(0.05) == 0
+
+
+def test_services_and_parameters_keep_working(context):
+    """A parameter set from another node is served while the loop waits on its subscriptions."""
+    a, b, _, sub, _ = _pair(context)
+    b.declare_parameter("gain", 1.0)
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    client = a.create_client(SetParameters, "/lockstep_b/set_parameters")
+    executor_a = SingleThreadedExecutor(context=context)
+    executor_a.add_node(a)
+    request = SetParameters.Request()
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=2.5)
+    request.parameters = [ParameterMsg(name="gain", value=value)]
+    with LockstepWaitSet(b, [sub]) as loop:
+        result = {}
+
+        def caller():
+            assert client.wait_for_service(timeout_sec=10.0)
+            future = client.call_async(request)
+            executor_a.spin_until_future_complete(future, timeout_sec=10.0)
+            result["r"] = future.result()
+
+        thread = threading.Thread(target=caller)
+        thread.start()
+        assert loop.spin_until(lambda: "r" in result, 15.0)
+        thread.join()
+    assert result["r"].results[0].successful
+    assert b.get_parameter("gain").value == 2.5
+
+
+def test_shutdown_raises(context):
+    _, b, _, sub, _ = _pair(context)
+    loop = LockstepWaitSet(b, [sub])
+    context.shutdown()
+    with pytest.raises(LockstepShutdown):
+        loop.dispatch(0.1)

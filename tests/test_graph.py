@@ -1,0 +1,218 @@
+"""The whole node graph over DDS, against the in-process engine, recorded to MCAP.
+
+Each test runs on its own ROS_DOMAIN_ID (80-99) with localhost discovery. Processes are found by that
+domain id in their environment, so a test can check that nothing it started is left running.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from cnc_bringup.config import load_config
+from cnc_bringup.engine import Engine
+from cnc_bringup.graph import GraphRunner
+
+pytestmark = pytest.mark.slow
+
+PER_TICK_TOPICS = (
+    "/drive/feedback",
+    "/drive/true_state",
+    "/axis_x/command",
+    "/axis_x/estimate",
+    "/axis_y/command",
+    "/axis_y/estimate",
+    "/monitor/contour_error",
+)
+
+
+def processes_of_domain(domain_id: int) -> list[int]:
+    """PIDs of processes whose environment has this ROS_DOMAIN_ID (the graph a test started)."""
+    needle = f"ROS_DOMAIN_ID={domain_id}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if needle in (entry / "environ").read_bytes().split(b"\0"):
+                found.append(int(entry.name))
+        except OSError:
+            continue
+    return found
+
+
+def wait_gone(domain_id: int, timeout: float = 20.0) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        left = processes_of_domain(domain_id)
+        if not left:
+            return []
+        time.sleep(0.2)
+    return processes_of_domain(domain_id)
+
+
+@pytest.fixture(scope="module")
+def circle_runs(tmp_path_factory):
+    """Two recorded runs of the circle with the same seed, and the engine's run of the same."""
+    config = load_config()
+    out = tmp_path_factory.mktemp("graph")
+    runs = []
+    for i, domain in enumerate((80, 81)):
+        runner = GraphRunner(
+            config,
+            "circle",
+            "zpetc+ppc+dc+ffric",
+            seed=3,
+            record=out / f"run{i}.mcap",
+            progress=False,
+            domain_id=domain,
+        )
+        try:
+            runs.append(runner.run())
+        finally:
+            runner.stop_all()
+        assert wait_gone(domain) == []
+    engine = Engine(config, "circle", "zpetc+ppc+dc+ffric", seed=3).run()
+    return runs, engine
+
+
+def _messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    out: dict[str, list[tuple[int, bytes]]] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for _, channel, message in reader.iter_messages(log_time_order=True):
+            out.setdefault(channel.topic, []).append((message.log_time, message.data))
+    return out
+
+
+def test_graph_reports_the_engine_metrics(circle_runs):
+    runs, engine = circle_runs
+    graph = runs[0].summary
+    expected = engine.summary()
+    for key in ("ticks", "duration_s", "delay_steps"):
+        assert graph[key] == expected[key]
+    for key in ("contour_error_um", "contour_error_true_um"):
+        for stat in ("max", "rms"):
+            assert graph[key][stat] == pytest.approx(expected[key][stat], abs=0.01)
+    for axis in ("x", "y"):
+        for stat in ("max", "rms"):
+            got, want = graph["tracking_error_um"][axis][stat], expected["tracking_error_um"][axis][stat]
+            assert got == pytest.approx(want, abs=0.01)
+    assert graph["dropped_ticks"] == 0
+    assert (
+        graph["rtf"] > 0 and graph["wall_s"] > 0 and graph["sim_s"] == pytest.approx(expected["ticks"] * 1e-3)
+    )
+
+
+def test_graph_feedback_equals_the_engine_bit_for_bit(circle_runs):
+    from contour_monitor.analysis import read_recording
+
+    runs, engine = circle_runs
+    rec = read_recording(runs[0].recording)
+    np.testing.assert_array_equal(rec.feedback_position_mm, engine.record.feedback_position_mm)
+    np.testing.assert_array_equal(rec.feedback_velocity_rad_s, engine.record.feedback_velocity_rad_s)
+    np.testing.assert_array_equal(rec.command_v, engine.record.command_v)
+
+
+def test_every_tick_recorded_exactly_once(circle_runs):
+    runs, engine = circle_runs
+    messages = _messages(runs[0].recording)
+    expected_stamps = [k * 1_000_000 for k in range(engine.ticks)]
+    for topic in PER_TICK_TOPICS:
+        stamps = [t for t, _ in messages[topic]]
+        assert stamps == expected_stamps, topic
+    clock = [t for t, _ in messages["/clock"]]
+    assert clock == [k * 1_000_000 for k in range(engine.ticks + 1)]  # plus the final clock = ticks·Ts
+
+
+def test_same_seed_same_payloads(circle_runs):
+    runs, _ = circle_runs
+    a, b = _messages(runs[0].recording), _messages(runs[1].recording)
+    for topic in (*PER_TICK_TOPICS, "/clock", "/cnc/reference", "/monitor/tracking_error"):
+        assert a[topic] == b[topic], topic
+
+
+def test_recording_is_readable_by_rosbags(circle_runs):
+    from rosbags.highlevel import AnyReader
+
+    runs, engine = circle_runs
+    path = runs[0].recording
+    with AnyReader([path]) as reader:
+        connections = [c for c in reader.connections if c.topic == "/drive/feedback"]
+        positions = [
+            reader.deserialize(raw, c.msgtype).position for c, _, raw in reader.messages(connections)
+        ]
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert len(positions) == engine.ticks
+    np.testing.assert_array_equal(np.array(positions) * 1e3, engine.record.feedback_position_mm)
+    assert counts["/axis_x/command"] == engine.ticks
+
+
+def test_recording_is_readable_by_mcap_ros2(circle_runs):
+    from mcap_ros2.decoder import DecoderFactory
+
+    runs, engine = circle_runs
+    with open(runs[0].recording, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        commands = [m.effort[0] for _, _, _, m in reader.iter_decoded_messages(topics=["/axis_y/command"])]
+        summary = reader.get_summary()
+        metadata = [r for r in reader.iter_metadata()]
+    np.testing.assert_array_equal(commands, engine.record.command_v[:, 1])
+    assert summary.statistics.channel_message_counts
+    assert any(m.name == "rosbag2" for m in metadata)
+
+
+def _cnc_run(domain_id: int, *args: str) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return subprocess.Popen(
+        [sys.executable, "-m", "cnc_bringup.cli", "run", "--no-progress", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def test_cnc_run_json_and_no_process_left(tmp_path):
+    domain = 82
+    proc = _cnc_run(
+        domain, "--path", "diamond", "--strategy", "ppc+dc", "--json", "--record", str(tmp_path / "d.mcap")
+    )
+    try:
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0, err
+    summary = json.loads(out)
+    assert {"wall_s", "sim_s", "rtf", "dropped_ticks", "contour_error_um", "tracking_error_um"} <= set(
+        summary
+    )
+    assert (tmp_path / "d.mcap").is_file()
+    assert wait_gone(domain) == []
+
+
+def test_ctrl_c_stops_every_process(tmp_path):
+    domain = 83
+    proc = _cnc_run(domain, "--path", "circle", "--strategy", "ppc")
+    try:
+        deadline = time.monotonic() + 60
+        while len(processes_of_domain(domain)) < 7 and time.monotonic() < deadline:  # runner + 6 nodes
+            time.sleep(0.2)
+        time.sleep(2.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    assert wait_gone(domain) == []
