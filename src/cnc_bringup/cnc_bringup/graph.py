@@ -109,6 +109,11 @@ class GraphRunner:
 
     #: Seconds to wait for discovery and the first tick.
     START_TIMEOUT_S = 60.0
+    #: Nodes off the critical path, and how much lower their scheduling priority is (nice value).
+    BACKGROUND = frozenset({"recorder", "monitor", "interpolator"})
+    BACKGROUND_NICENESS = 19
+    #: Seconds without a new tick, once started, after which the run is declared stalled.
+    STALL_TIMEOUT_S = 30.0
     #: Seconds to wait, after the last tick, for the recorder to receive everything.
     DRAIN_TIMEOUT_S = 120.0
     #: Seconds each process gets to exit after SIGINT before its group is killed.
@@ -135,6 +140,7 @@ class GraphRunner:
         self.progress = progress
         self.domain_id = pick_domain_id() if domain_id is None else domain_id
         self.children: list[ChildProcess] = []
+        self.shutdown: dict[str, str] = {}
 
     @property
     def ticks(self) -> int:
@@ -160,27 +166,37 @@ class GraphRunner:
                 env=self._env(),
                 start_new_session=True,  # its own process group: we can signal it and all it starts
             )
+        if kind in self.BACKGROUND:
+            # The lockstep's critical path is plant -> servos -> plant; the nodes that only have to keep
+            # up yield the CPU to it (two cores, six processes: otherwise a servo waits for a time slice).
+            with contextlib.suppress(OSError):
+                os.setpriority(os.PRIO_PROCESS, popen.pid, self.BACKGROUND_NICENESS)
         self.children.append(ChildProcess(name, popen, log))
 
     def stop_all(self) -> None:
-        """SIGINT every child (the recorder last, so it drains), then SIGKILL what is left."""
-        order = [c for c in self.children if c.name != "recorder"] + [
-            c for c in self.children if c.name == "recorder"
-        ]
-        for group in ([c for c in order if c.name != "recorder"], [c for c in order if c.name == "recorder"]):
-            for c in group:
-                if c.popen.poll() is None:
-                    with contextlib.suppress(ProcessLookupError):
-                        os.killpg(c.popen.pid, signal.SIGINT)
-            deadline = time.monotonic() + self.GRACE_S
-            for c in group:
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
-        for c in self.children:
+        """Stop every child: SIGINT (the recorder last, so it drains what the others sent), then SIGTERM
+        and finally SIGKILL for a process still running after its grace period. ``self.shutdown`` says,
+        per node, which signal ended it."""
+        nodes = [c for c in self.children if c.name != "recorder"]
+        recorder = [c for c in self.children if c.name == "recorder"]
+        for group in (nodes, recorder):
+            self._signal_and_wait(group, signal.SIGINT, self.GRACE_S)
+        for sig, grace in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 10.0)):
+            left = [c for c in self.children if c.popen.poll() is None]
+            if not left:
+                break
+            self._signal_and_wait(left, sig, grace)
+
+    def _signal_and_wait(self, group: list[ChildProcess], sig: int, grace_s: float) -> None:
+        for c in group:
             if c.popen.poll() is None:
+                self.shutdown[c.name] = signal.Signals(sig).name
                 with contextlib.suppress(ProcessLookupError):
-                    os.killpg(c.popen.pid, signal.SIGKILL)
-                c.popen.wait()
+                    os.killpg(c.popen.pid, sig)
+        deadline = time.monotonic() + grace_s
+        for c in group:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
 
     def run(self) -> GraphRun:
         """Start the graph, run the program, stop the graph, and report."""
@@ -237,35 +253,50 @@ class GraphRunner:
         return GraphRun(summary, recording, logs)
 
     def _follow(self, watcher: _ClockWatcher) -> float:
-        """Spin until the plant's clock reaches the end; returns the wall time of the ticks."""
+        """Wait until the plant has run every tick and the recorder holds every message; returns the
+        plant's wall time of the ticks. Progress comes from the recorder (5 Hz): the runner subscribes
+        to no per-tick topic, so it costs the graph nothing per tick."""
         end_tick = self.ticks
         started = time.monotonic()
         bar = _ProgressBar(end_tick * self.config.sample_period_s, enabled=self.progress)
-        while watcher.last_tick < end_tick:
+        last_progress = (watcher.clock_ticks, time.monotonic())
+        cpu_at_start: dict[str, float] | None = None
+        while "wall_s" not in watcher.diagnostics:
             watcher.spin_once(0.05)
+            if cpu_at_start is None and watcher.clock_ticks > 0:
+                cpu_at_start = {c.name: _cpu_seconds(c.popen.pid) for c in self.children}
+            if watcher.clock_ticks != last_progress[0]:
+                last_progress = (watcher.clock_ticks, time.monotonic())
+            elif watcher.clock_ticks > 0 and time.monotonic() - last_progress[1] > self.STALL_TIMEOUT_S:
+                raise GraphError(
+                    f"the graph stalled at tick {watcher.clock_ticks}: "
+                    f"no progress for {self.STALL_TIMEOUT_S:.0f} s"
+                )
             for c in self.children:
                 if c.popen.poll() is not None:
                     raise GraphError(f"{c.name} exited early with {c.popen.returncode}:\n{c.tail()}")
-            if watcher.first_wall is None and time.monotonic() - started > self.START_TIMEOUT_S:
+            if watcher.clock_ticks == 0 and time.monotonic() - started > self.START_TIMEOUT_S:
                 raise GraphError(f"no /clock within {self.START_TIMEOUT_S:.0f} s: the graph did not start")
-            bar.update(max(watcher.last_tick, 0) * self.config.sample_period_s, watcher.rtf())
+            bar.update(min(watcher.clock_ticks, end_tick) * self.config.sample_period_s, watcher.rtf())
         bar.close()
-        wall = watcher.last_wall - watcher.first_wall
         # Stop nothing until the recorder holds every tick of every per-tick topic: samples a reliable
         # publisher has not yet delivered are lost when its process ends.
-        per_tick = ["/drive/feedback", "/drive/true_state", "/monitor/contour_error"]
-        per_tick += [f"/axis_{a}/{t}" for a in self.config.axis_names for t in ("command", "estimate")]
+        expected = dict.fromkeys(["/drive/feedback", "/drive/true_state", "/monitor/contour_error"], end_tick)
+        for a in self.config.axis_names:
+            expected[f"/axis_{a}/command"] = expected[f"/axis_{a}/estimate"] = end_tick
+        expected["/monitor/tracking_error"] = end_tick - self.engine.delay_steps
+        expected["/monitor/statistics"] = -(-end_tick // 100)  # every 100 ticks, the last one final
+        expected["/clock"] = end_tick + 1
         deadline = time.monotonic() + self.DRAIN_TIMEOUT_S
         while time.monotonic() < deadline:
-            if all(watcher.recorded.get(t, 0) >= end_tick for t in per_tick):
+            if all(watcher.recorded.get(t, 0) >= n for t, n in expected.items()):
                 break
             watcher.spin_once(0.05)
-        # Wall-clock mode reports its tick statistics on /diagnostics after the last tick.
-        if self.clock_mode == "wall":
-            deadline = time.monotonic() + 5.0
-            while not watcher.diagnostics and time.monotonic() < deadline:
-                watcher.spin_once(0.05)
-        return wall
+        # CPU each node spent on the ticks (start-up excluded), in µs per tick: where the time goes.
+        cpu_at_end = {c.name: _cpu_seconds(c.popen.pid) for c in self.children}
+        start_cpu = cpu_at_start or dict.fromkeys(cpu_at_end, 0.0)
+        self.cpu_us_per_tick = {n: 1e6 * (cpu_at_end[n] - start_cpu[n]) / end_tick for n in cpu_at_end}
+        return float(watcher.diagnostics["wall_s"])
 
     def _report(self, recording: Path, wall_s: float, diagnostics: dict[str, str]) -> dict[str, Any]:
         from contour_monitor.analysis import read_recording
@@ -308,6 +339,7 @@ class GraphRunner:
                 "clock": self.clock_mode,
                 "message_counts": rec.message_counts,
                 "domain_id": self.domain_id,
+                "cpu_us_per_tick": getattr(self, "cpu_us_per_tick", {}),
             }
         )
         if diagnostics:
@@ -317,51 +349,58 @@ class GraphRunner:
         return summary
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a running process (s), from /proc; NaN when unavailable."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
 class _ClockWatcher:
-    """A small rclpy node of the runner: follows /clock and the plant's /diagnostics."""
+    """A small rclpy node of the runner: the recorder's progress and the plant's /diagnostics."""
 
     def __init__(self, context, sample_period_s: float) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
 
         self.node = Node("cnc_run", context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
-        self.period_ns = round(sample_period_s * 1e9)
-        self.last_tick = -1
+        self.period_s = sample_period_s
         self.first_wall: float | None = None
         self.last_wall = 0.0
         self.diagnostics: dict[str, str] = {}
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(Clock, "/clock", self._on_clock, qos)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, qos)
         self.recorded: dict[str, int] = {}
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, qos)
         self.node.create_subscription(String, "/recorder/progress", self._on_progress, 10)
+
+    @property
+    def clock_ticks(self) -> int:
+        """Ticks the recorder has seen on /clock."""
+        return self.recorded.get("/clock", 0)
 
     def _on_progress(self, msg) -> None:
         self.recorded = json.loads(msg.data)
-
-    def _on_clock(self, msg) -> None:
         now = time.monotonic()
-        tick = (msg.clock.sec * 1_000_000_000 + msg.clock.nanosec + self.period_ns // 2) // self.period_ns
-        if self.first_wall is None:
+        if self.clock_ticks and self.first_wall is None:
             self.first_wall = now
-        self.last_tick = max(self.last_tick, tick)
         self.last_wall = now
 
     def _on_diagnostics(self, msg) -> None:
         for status in msg.status:
-            if "tick" in status.name or "plant" in status.name:
+            if status.name == "plant":
                 self.diagnostics.update({kv.key: kv.value for kv in status.values})
 
     def rtf(self) -> float:
         if self.first_wall is None or self.last_wall <= self.first_wall:
             return 0.0
-        return self.last_tick * self.period_ns * 1e-9 / (self.last_wall - self.first_wall)
+        return self.clock_ticks * self.period_s / (self.last_wall - self.first_wall)
 
     def spin_once(self, timeout_s: float) -> None:
         self.executor.spin_once(timeout_sec=timeout_s)

@@ -56,7 +56,11 @@ from std_srvs.srv import Trigger
 
 from cnc_interpolator.gcode import GCodeError, load_gcode
 from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
+from cnc_interpolator.polled_spin import spin_polled
 from cnc_interpolator.toolpath import paper_circle, paper_diamond
+
+#: How often the node wakes to read /clock and publish ahead (s); lookahead_ticks must cover it.
+POLL_PERIOD_S = 0.005
 
 __all__ = ["AXES", "InterpolatorNode", "build_interpolator", "main", "reference_qos"]
 
@@ -193,7 +197,7 @@ class InterpolatorNode(Node):
         )
         self.declare_parameter(
             "lookahead_ticks",
-            50,
+            200,
             ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER,
                 description="ticks published ahead of /clock (>= the ZPETC preview, 2)",
@@ -363,7 +367,8 @@ def main(args: list[str] | None = None) -> int:
             return 2
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        # Off the critical path: a lookahead of many ticks lets it wake every few ms, not every tick.
+        spin_polled(node, executor, POLL_PERIOD_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

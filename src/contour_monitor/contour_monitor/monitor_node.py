@@ -57,11 +57,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from cnc_interpolator.gcode import load_gcode
+from cnc_interpolator.polled_spin import spin_polled
 from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
 from contour_monitor.contour import ContourErrorEstimator
 from contour_monitor.metrics import max_rms_um
 from contour_monitor.statistics import RunningStatistics
 from contour_monitor.tracking import TrackingErrorEstimator
+
+#: How often the monitor wakes to process what arrived (s).
+POLL_PERIOD_S = 0.01
 
 __all__ = ["AXES", "MonitorNode", "load_toolpath", "main"]
 
@@ -417,7 +421,7 @@ def main(args: list[str] | None = None) -> int:
         node = MonitorNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        spin_polled(node, executor, POLL_PERIOD_S)  # off the critical path: wake every few ms
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (OSError, ValueError) as exc:

@@ -69,7 +69,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
+from cnc_interpolator.polled_spin import spin_polled
 from contour_monitor.mcap_writer import Ros2McapWriter, qos_profiles_yaml
+
+#: How often the recorder wakes to take what arrived (s).
+POLL_PERIOD_S = 0.01
 
 __all__ = [
     "CONTRACT_TOPICS",
@@ -591,8 +595,7 @@ def main(args: list[str] | None = None) -> int:
         executor.add_node(node)
         t0 = time.perf_counter()
         cpu0 = time.process_time()
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
+        spin_polled(node, executor, POLL_PERIOD_S, stop=lambda: bool(stop))
         drained = node.drain()
         node.close()
         counts = node.counts()

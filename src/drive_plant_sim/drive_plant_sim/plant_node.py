@@ -348,6 +348,7 @@ class PlantNode(Node):
         self.started = True
         self._start_timer.cancel()
         self._last_progress = time.monotonic()
+        self._run_started = time.perf_counter()
         self.get_logger().info("peers matched: starting at tick 0")
         if self.clock_mode == "wall":
             self._wall_timer = self.create_timer(self.sample_period_s, self._on_wall_tick)
@@ -360,19 +361,20 @@ class PlantNode(Node):
 
     def _publish_tick(self) -> None:
         k = self.tick
-        clock = self._clock_msg
-        self._stamp(k, clock.clock)
-        self.clock_pub.publish(clock)
         fb, tr = self._feedback, self._true
         self._stamp(k, fb.header.stamp)
-        tr.header.stamp = fb.header.stamp
         drives = self._drives
         fb.position = [d.measured_position_mm * 1e-3 for d in drives]
         fb.velocity = [d.measured_velocity_rad_s for d in drives]
+        # The feedback first: the servos compute u(k) while the plant publishes the rest of tick k.
+        self.feedback_pub.publish(fb)
+        clock = self._clock_msg
+        self._stamp(k, clock.clock)
+        self.clock_pub.publish(clock)
+        tr.header.stamp = fb.header.stamp
         tr.position = [d.true_position_mm * 1e-3 for d in drives]
         tr.velocity = [d.true_velocity_rad_s for d in drives]
         tr.effort = [d.disturbance_torque_nm for d in drives]
-        self.feedback_pub.publish(fb)
         self.true_pub.publish(tr)
 
     def _on_command(self, axis: str, msg: JointState) -> None:
@@ -410,9 +412,14 @@ class PlantNode(Node):
             self._stamp(self.tick, self._clock_msg.clock)
             self.clock_pub.publish(self._clock_msg)
             self.finished = True
-            self.get_logger().info(f"finished after {self.tick} ticks")
+            wall_s = time.perf_counter() - self._run_started
+            self.get_logger().info(f"finished after {self.tick} ticks in {wall_s:.3f} s")
             if self.clock_mode == "wall":
-                self._report_wall()
+                self._report_wall(wall_s)
+            else:
+                self.publish_diagnostic(
+                    DiagnosticStatus.OK, "run finished", {"ticks": str(self.tick), "wall_s": repr(wall_s)}
+                )
         else:
             self._publish_tick()
 
@@ -452,8 +459,9 @@ class PlantNode(Node):
             stats["max_ms"] = float(periods.max())
         return stats
 
-    def _report_wall(self) -> None:
+    def _report_wall(self, wall_s: float) -> None:
         stats = self.wall_statistics()
+        stats["wall_s"] = wall_s
         text = ", ".join(f"{k} {v:.4g}" for k, v in stats.items())
         self.get_logger().info(f"wall-clock timing: {text}")
         level = DiagnosticStatus.OK if self.deadline_misses == 0 else DiagnosticStatus.WARN
@@ -461,7 +469,8 @@ class PlantNode(Node):
 
     def publish_diagnostic(self, level: int, message: str, values: Mapping[str, str]) -> None:
         array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
+        # Sim time, like every message of the graph: the recorder logs it at this tick.
+        self._stamp(self.tick, array.header.stamp)
         status = DiagnosticStatus(level=level, name="plant", message=message, hardware_id="drive_plant_sim")
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array.status = [status]

@@ -1,0 +1,55 @@
+"""A polling loop for the nodes off the lockstep's critical path (interpolator, monitor, recorder).
+
+An executor wakes once per message: at about 2000 ticks/s with ten messages a tick, the wake-ups of
+the nodes that only need to keep up, not to answer at once, cost more CPU than their work and take it
+from the plant and servos on a two-core machine. Here such a node wakes every ``period_s``, takes every
+queued message of each of its subscriptions and hands it to that subscription's own callback, then
+spins its executor with a zero timeout for timers and services. The node class is unchanged: it runs
+as well under ``rclpy.spin(node)``. Nothing is lost while the reader history (the subscription's QoS
+depth) holds what arrives in one period.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import Executor
+from rclpy.node import Node
+
+
+def take_all(node: Node) -> int:
+    """Take every queued message of every subscription of ``node`` into its callback; return the count."""
+    taken_total = 0
+    for sub in list(node.subscriptions):
+        with sub.handle:
+            take = sub.handle.take_message
+            msg_type, raw, callback = sub.msg_type, sub.raw, sub.callback
+            while True:
+                taken = take(msg_type, raw)
+                if taken is None:
+                    break
+                callback(taken[0])
+                taken_total += 1
+    return taken_total
+
+
+def spin_polled(
+    node: Node,
+    executor: Executor,
+    period_s: float,
+    stop: Callable[[], bool] = lambda: False,
+) -> None:
+    """Poll ``node``'s subscriptions every ``period_s`` until the context shuts down or ``stop()``."""
+    context = node.context
+    next_wake = time.monotonic()
+    while rclpy.ok(context=context) and not stop():
+        take_all(node)
+        executor.spin_once(timeout_sec=0.0)
+        next_wake += period_s
+        delay = next_wake - time.monotonic()
+        if delay > 0.0:
+            time.sleep(delay)
+        else:
+            next_wake = time.monotonic()  # behind: do not try to catch up with a burst of empty polls
