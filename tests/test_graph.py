@@ -216,3 +216,19 @@ def test_ctrl_c_stops_every_process(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted" in err
     assert wait_gone(domain) == []
+
+
+def test_wall_clock_mode_reports_its_deadline_misses():
+    runner = GraphRunner(load_config(), "circle", "ppc+dc", clock_mode="wall", progress=False, domain_id=84)
+    try:
+        summary = runner.run().summary
+    finally:
+        runner.stop_all()
+    period = summary["tick_period"]
+    for key in ("p50_ms", "p99_ms", "p99.9_ms", "max_ms", "deadline_misses"):
+        assert key in period
+    p50, p99, p999, peak = (float(period[k]) for k in ("p50_ms", "p99_ms", "p99.9_ms", "max_ms"))
+    assert 0.5 < p50 <= p99 <= p999 <= peak  # a 1 kHz timer: the median period is about 1 ms
+    assert 0 <= int(period["deadline_misses"]) <= summary["ticks"]
+    assert summary["clock"] == "wall" and summary["dropped_ticks"] == 0
+    assert wait_gone(84) == []

@@ -46,7 +46,7 @@ __all__ = ["DESIGN_PARAMETERS", "MODEL_PARAMETERS", "ServoNode", "main"]
 
 #: QoS of /cnc/reference (transient local: the interpolator's first burst reaches late joiners).
 REFERENCE_QOS = QoSProfile(
-    depth=10000,
+    depth=30000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
     history=HistoryPolicy.KEEP_LAST,

@@ -233,6 +233,11 @@ class GraphRunner:
                 self._start(
                     f"servo_{a}", "servo", [*ros, "-r", f"__ns:=/axis_{a}", "-p", f"axis:={a}"], workdir
                 )
+            # The plant, which starts the ticks, comes last: only once the recorder has matched every
+            # other publisher, so that the first messages of every topic are recorded.
+            self._wait_for_recorder(
+                watcher, [f"/axis_{a}/{t}" for a in axes for t in ("command", "estimate")]
+            )
             self._start("plant", "plant", ros, workdir)
             wall_s = self._follow(watcher)
             diagnostics = watcher.diagnostics
@@ -251,6 +256,18 @@ class GraphRunner:
             recording.unlink(missing_ok=True)
             return GraphRun(summary, None, logs)
         return GraphRun(summary, recording, logs)
+
+    def _wait_for_recorder(self, watcher: _ClockWatcher, topics: list[str]) -> None:
+        topics = [*topics, "/cnc/reference", "/monitor/contour_error", "/monitor/tracking_error"]
+        deadline = time.monotonic() + self.START_TIMEOUT_S
+        while not all(watcher.recorder_publishers.get(t, 0) >= 1 for t in topics):
+            watcher.spin_once(0.05)
+            for c in self.children:
+                if c.popen.poll() is not None:
+                    raise GraphError(f"{c.name} exited early with {c.popen.returncode}:\n{c.tail()}")
+            if time.monotonic() > deadline:
+                unmatched = [t for t in topics if watcher.recorder_publishers.get(t, 0) < 1]
+                raise GraphError(f"the recorder matched no publisher of {', '.join(unmatched)}")
 
     def _follow(self, watcher: _ClockWatcher) -> float:
         """Wait until the plant has run every tick and the recorder holds every message; returns the
@@ -314,8 +331,24 @@ class GraphRunner:
 
         fb = first(rec.feedback_position_mm)
         dropped = int(np.sum(np.any(np.isnan(fb), axis=1)))
-        if dropped:
-            raise GraphError(f"{dropped} of {n} ticks have no /drive/feedback in {recording}")
+        missing = {
+            topic: int(np.sum(np.any(np.isnan(first(arr).reshape(n, -1)), axis=1)))
+            for topic, arr in (
+                ("/drive/feedback", rec.feedback_position_mm),
+                ("/drive/true_state", rec.true_position_mm),
+                ("/cnc/reference", rec.reference_mm),
+                ("/axis_*/command", rec.command_v),
+                ("/axis_*/estimate", rec.estimate),
+            )
+        }
+        if self.clock_mode == "wall":
+            # A wall-clock tick does not wait for the servos: a late command is a deadline miss (the
+            # plant holds the previous one and counts it), not a gap in the recording.
+            missing.pop("/axis_*/command")
+            missing.pop("/axis_*/estimate")
+        if any(missing.values()):
+            text = ", ".join(f"{t}: {k}" for t, k in missing.items() if k)
+            raise GraphError(f"ticks missing from the recording {recording} (of {n}): {text}")
         time_s = np.arange(n) * self.config.sample_period_s
         result = self.engine.evaluate(
             time_s,
@@ -376,6 +409,7 @@ class _ClockWatcher:
         self.last_wall = 0.0
         self.diagnostics: dict[str, str] = {}
         self.recorded: dict[str, int] = {}
+        self.recorder_publishers: dict[str, int] = {}
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, qos)
         self.node.create_subscription(String, "/recorder/progress", self._on_progress, 10)
@@ -386,7 +420,9 @@ class _ClockWatcher:
         return self.recorded.get("/clock", 0)
 
     def _on_progress(self, msg) -> None:
-        self.recorded = json.loads(msg.data)
+        progress = json.loads(msg.data)
+        self.recorded = progress["counts"]
+        self.recorder_publishers = progress["publishers"]
         now = time.monotonic()
         if self.clock_ticks and self.first_wall is None:
             self.first_wall = now

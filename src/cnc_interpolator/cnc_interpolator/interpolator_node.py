@@ -85,7 +85,7 @@ def reference_qos(lookahead_ticks: int) -> QoSProfile:
     """QoS of ``/cnc/reference`` (docs/node_graph.md): reliable, transient local, depth 2 × lookahead."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=max(2 * int(lookahead_ticks), 10000),
+        depth=max(2 * int(lookahead_ticks), 1000),
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
@@ -197,7 +197,7 @@ class InterpolatorNode(Node):
         )
         self.declare_parameter(
             "lookahead_ticks",
-            200,
+            10000,
             ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER,
                 description="ticks published ahead of /clock (>= the ZPETC preview, 2)",

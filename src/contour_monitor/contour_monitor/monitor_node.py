@@ -180,7 +180,7 @@ class MonitorNode(Node):
         self._tracking_msg = JointState()
         self._tracking_msg.name = list(AXES)
         self.create_subscription(String, "/cnc/program_info", self._on_program_info, _qos(1, True))
-        self.create_subscription(JointState, "/cnc/reference", self._on_reference, _qos(10000, True))
+        self.create_subscription(JointState, "/cnc/reference", self._on_reference, _qos(30000, True))
         self.create_subscription(JointState, "/drive/feedback", self._on_feedback, _qos(10000))
         self.create_subscription(JointState, "/drive/true_state", self._on_true_state, _qos(10000))
 

@@ -385,7 +385,7 @@ class RecorderNode(Node):
             ),
         )
         self.declare_parameter(
-            "queue_depth", 10000, _int_descriptor("history depth of every subscription", 1, 10_000_000)
+            "queue_depth", 30000, _int_descriptor("history depth of every subscription", 1, 10_000_000)
         )
         self.declare_parameter(
             "reorder_window_ticks",
@@ -442,7 +442,12 @@ class RecorderNode(Node):
         self._progress_timer = self.create_timer(0.2, self._publish_progress)
 
     def _publish_progress(self) -> None:
-        self._progress.publish(String(data=json.dumps(self.counts())))
+        publishers = {
+            t: ch.subscription.get_publisher_count()
+            for t, ch in self.channels.items()
+            if ch is not None and ch.subscription is not None
+        }
+        self._progress.publish(String(data=json.dumps({"counts": self.counts(), "publishers": publishers})))
 
     # -- subscriptions --------------------------------------------------------------------------------
     def _add(self, topic: str, type_name: str, qos_text: str, transient_local: bool, reliable: bool) -> None:

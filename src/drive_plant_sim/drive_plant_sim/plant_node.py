@@ -234,6 +234,7 @@ class PlantNode(Node):
             5.0,
             p(float, "fault when a tick's commands are missing this long (s)", 0.0, 1e6),
         )
+        self._matched_since: float | None = None
         self.startup_timeout_s = declare(
             self,
             "startup_timeout_s",
@@ -332,12 +333,20 @@ class PlantNode(Node):
                 missing.append(f"publisher of /axis_{a}/command (servo of axis {a})")
         return missing
 
+    #: Seconds all peers must have been matched before tick 0.
+    START_SETTLE_S = 0.3
+
     def _try_start(self) -> None:
         if self.started or self.fault:
             self._start_timer.cancel()
             return
         if not self.missing_peers():
-            self.start()
+            # Matched here does not yet mean matched at the other end: a servo that has not discovered
+            # this writer drops tick 0. Let discovery settle both ways before the first tick.
+            if self._matched_since is None:
+                self._matched_since = time.monotonic()
+            if time.monotonic() - self._matched_since >= self.START_SETTLE_S:
+                self.start()
         elif self.startup_timeout_s > 0 and time.monotonic() - self._start_time > self.startup_timeout_s:
             self.set_fault("peers not matched within startup_timeout_s: " + "; ".join(self.missing_peers()))
 
