@@ -9,7 +9,7 @@ PACKAGES := cnc_interpolator axis_servo drive_plant_sim contour_monitor cnc_brin
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 
-.PHONY: demo test lint venv clean
+.PHONY: demo table2 test lint venv clean
 
 venv: $(STAMP)
 
@@ -21,6 +21,11 @@ $(STAMP): requirements.txt $(foreach p,$(PACKAGES),src/$(p)/setup.py)
 	touch $(STAMP)
 
 demo: $(STAMP)
+	mkdir -p out
+	rm -f out/circle.mcap
+	$(BIN)/cnc run --path circle --strategy zpetc+ppc+dc+ffric --record out/circle.mcap
+
+table2: $(STAMP)
 	$(BIN)/cnc design --axis x --plot out/design
 	$(BIN)/cnc design --axis y --plot out/design
 	$(BIN)/cnc compare --plot out/table2
