@@ -2,13 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -24,6 +19,7 @@ from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings  # noqa: E402
+from cnc_interpolator.testing import NodeGraph  # noqa: E402
 from cnc_interpolator.toolpath import paper_circle  # noqa: E402
 
 BIN = Path(sys.executable).parent
@@ -32,60 +28,12 @@ SETTINGS = InterpolatorSettings(dwell_before_s=0.005, dwell_after_s=0.005)
 PARAMS = ["-p", "dwell_before_s:=0.005", "-p", "dwell_after_s:=0.005", "-p", f"lookahead_ticks:={LOOKAHEAD}"]
 
 
-class Graph:
-    """A test node on its own domain plus node processes started with the same environment."""
+class Graph(NodeGraph):
+    """The shared harness, on this file's range of domain ids (60-79)."""
 
     def __init__(self, domain_id: int, tmp_path: Path) -> None:
         assert 60 <= domain_id <= 79
-        self.env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        self.tmp = tmp_path
-        self.procs: list[subprocess.Popen] = []
-        self.closed = False
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node("test_driver", context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def start(self, executable: str, *args: str) -> subprocess.Popen:
-        log = open(self.tmp / f"{executable}-{len(self.procs)}.log", "w")  # noqa: SIM115
-        p = subprocess.Popen(
-            [str(BIN / executable), "--ros-args", *args],
-            env=self.env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        self.procs.append(p)
-        return p
-
-    def spin_until(self, predicate, timeout: float = 10.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
-
-    def call(self, srv_type, name: str, request, timeout: float = 10.0):
-        client = self.node.create_client(srv_type, name)
-        assert self.spin_until(client.service_is_ready, timeout), f"service {name} not available"
-        future = client.call_async(request)
-        assert self.spin_until(future.done, timeout), f"no answer from {name}"
-        return future.result()
-
-    def close(self) -> None:
-        if self.closed:
-            return
-        self.closed = True
-        for p in self.procs:
-            if p.poll() is None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(p.pid, signal.SIGKILL)
-            p.wait(timeout=5)
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
+        super().__init__(domain_id, tmp_path)
 
 
 @pytest.fixture
