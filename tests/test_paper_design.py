@@ -167,3 +167,18 @@ def test_summary_has_the_documented_json_keys(designs):
     assert isinstance(s["tracking_resonance_hz"], float)
     for key in ("ppc", "ppc_dc"):
         assert set(s["disturbance_um_per_nm"][key]) == {"dc", "peak", "peak_hz"}
+
+
+def test_cnc_design_json_and_bode_plots(tmp_path, capsys):
+    import json
+
+    from cnc_bringup.cli import main
+
+    assert main(["design", "--axis", "y", "--json", "--plot", str(tmp_path)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(summary["feedback_gain"][0], paper.FEEDBACK_GAIN["y"], rtol=1e-3)
+    for name in ("fig2a_tracking_y.png", "fig2b_disturbance_y.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert main(["design", "--axis", "x"]) == 0
+    report = capsys.readouterr().out
+    assert "Kc = [48.4581 0.6027]" in report and "gain 1.8205" in report
