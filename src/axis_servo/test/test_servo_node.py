@@ -9,12 +9,8 @@ controller at the same tick) and tries α = 5 (rejected with a reason). Own ROS_
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
 import shutil
-import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -26,7 +22,6 @@ rclpy = pytest.importorskip("rclpy")
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -35,6 +30,7 @@ from axis_servo.axis_model import AxisModelParameters  # noqa: E402
 from axis_servo.controller import AxisController, ControlStrategy, FrictionFeedforward  # noqa: E402
 from axis_servo.design import ServoDesignSettings, design_servo  # noqa: E402
 from drive_plant_sim.friction import FrictionParameters  # noqa: E402
+from drive_plant_sim.testing import node_processes, spin_until  # noqa: E402
 
 SERVO = shutil.which("servo", path=str(Path(sys.executable).parent))
 pytestmark = pytest.mark.skipif(SERVO is None, reason="the servo executable is not installed in the venv")
@@ -73,57 +69,11 @@ def _feedback(k: int) -> tuple[float, float]:
     return math.floor(x_mm / count_mm) * count_mm * 1e-3, 0.05 * math.sin(0.3 * k)
 
 
-class Proc:
-    def __init__(self, args: list[str], domain: int) -> None:
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        self.p = subprocess.Popen(
-            args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True
-        )
-
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 5.0) -> tuple[int, str]:
-        if self.p.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.p.pid, sig)
-        try:
-            out, _ = self.p.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.p.pid, signal.SIGKILL)
-            out, _ = self.p.communicate()
-        return self.p.returncode, out
-
-
 @pytest.fixture
 def ros(monkeypatch):
-    procs: list[Proc] = []
-    contexts: list[Context] = []
-
-    def start(domain: int, args: list[str]) -> tuple[Proc, Context]:
-        assert 40 <= domain <= 59
-        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-        proc = Proc(args, domain)
-        procs.append(proc)
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        contexts.append(ctx)
-        return proc, ctx
-
-    try:
+    """A private rclpy context per started node; every process is killed at the end."""
+    with node_processes(monkeypatch, range(40, 60)) as start:
         yield start
-    finally:
-        for proc in procs:
-            proc.stop(signal.SIGKILL, timeout=2.0)
-        for ctx in contexts:
-            ctx.try_shutdown()
-
-
-def _spin(executor, condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return condition()
 
 
 def _servo_args(axis: str = "x", **params) -> list[str]:
@@ -166,7 +116,7 @@ def test_commands_match_in_process_controller_bit_for_bit(ros):
         msg = JointState(name=["y", "x"], position=[-1.0, _reference_m(k)], velocity=[0.0, 0.0])
         _stamp(msg, k)
         ref_pub.publish(msg)
-    assert _spin(
+    assert spin_until(
         executor,
         lambda: (
             fb_pub.get_subscription_count() >= 1 and len(node.get_publishers_info_by_topic("/axis_x/command"))
@@ -194,7 +144,7 @@ def test_commands_match_in_process_controller_bit_for_bit(ros):
             ctl.reset(_reference_m(0) * 1e3)
         out = ctl.update(_reference_m(k) * 1e3, xm * 1e3, wm)
         expected.append(out)
-        assert _spin(executor, lambda k=k: len(commands) > k and len(estimates) > k, 10.0), (
+        assert spin_until(executor, lambda k=k: len(commands) > k and len(estimates) > k, 10.0), (
             f"no command for tick {k}:\n{proc.stop()[1]}"
         )
     code, out = proc.stop()
@@ -216,10 +166,10 @@ def test_missing_reference_faults(ros):
     fb_pub = node.create_publisher(JointState, "/drive/feedback", LOCKSTEP_QOS)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    assert _spin(executor, lambda: fb_pub.get_subscription_count() >= 1, 20.0)
+    assert spin_until(executor, lambda: fb_pub.get_subscription_count() >= 1, 20.0)
     msg = JointState(name=["x"], position=[0.0], velocity=[0.0])
     fb_pub.publish(msg)
-    assert _spin(executor, lambda: proc.p.poll() is not None, 20.0)
+    assert spin_until(executor, lambda: proc.p.poll() is not None, 20.0)
     code, out = proc.stop()
     assert code == 3, out
     assert "no /cnc/reference for tick 0 (axis x)" in out
@@ -231,8 +181,8 @@ def test_axis_y_given_as_bare_yaml_letter(ros):
     node = rclpy.create_node("servo_tester", context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    assert _spin(executor, lambda: bool(node.get_publishers_info_by_topic("/axis_y/command")), 20.0)
-    _spin(executor, lambda: False, 1.0)  # the publisher is seen before the start-up log line is written
+    assert spin_until(executor, lambda: bool(node.get_publishers_info_by_topic("/axis_y/command")), 20.0)
+    spin_until(executor, lambda: False, 1.0)  # the publisher is seen before the start-up log line is written
     code, out = proc.stop()
     assert code == 0, out
     assert "servo of axis y" in out and "alpha 0.7" in out

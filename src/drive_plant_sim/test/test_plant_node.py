@@ -8,11 +8,8 @@ SIGINT exits cleanly. Each test runs on its own ROS_DOMAIN_ID (44-47).
 
 from __future__ import annotations
 
-import contextlib
-import os
 import shutil
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -21,13 +18,13 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from drive_plant_sim.drive import DrivePlant  # noqa: E402
 from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS  # noqa: E402
+from drive_plant_sim.testing import node_processes, spin_until  # noqa: E402
 
 from .conftest import X_AXIS, Y_AXIS  # noqa: E402
 
@@ -35,59 +32,11 @@ PLANT = shutil.which("plant", path=str(Path(sys.executable).parent))
 pytestmark = pytest.mark.skipif(PLANT is None, reason="the plant executable is not installed in the venv")
 
 
-def _env(domain: int) -> dict[str, str]:
-    assert 40 <= domain <= 59
-    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-
-
-class Proc:
-    """A node subprocess in its own process group; stop() kills the whole group."""
-
-    def __init__(self, args: list[str], domain: int) -> None:
-        self.p = subprocess.Popen(
-            args,
-            env=_env(domain),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
-        )
-
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 5.0) -> tuple[int, str]:
-        if self.p.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.p.pid, sig)
-        try:
-            out, _ = self.p.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.p.pid, signal.SIGKILL)
-            out, _ = self.p.communicate()
-        return self.p.returncode, out
-
-
 @pytest.fixture
 def ros(monkeypatch):
-    """A private rclpy context; yields a function starting processes, killed at the end."""
-    procs: list[Proc] = []
-    contexts: list[Context] = []
-
-    def start(domain: int, args: list[str]) -> tuple[Proc, Context]:
-        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-        proc = Proc(args, domain)
-        procs.append(proc)
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        contexts.append(ctx)
-        return proc, ctx
-
-    try:
+    """A private rclpy context per started node; every process is killed at the end."""
+    with node_processes(monkeypatch, range(40, 60)) as start:
         yield start
-    finally:
-        for proc in procs:
-            proc.stop(signal.SIGKILL, timeout=2.0)
-        for ctx in contexts:
-            ctx.try_shutdown()
 
 
 def _plant_args(**params) -> list[str]:
@@ -95,15 +44,6 @@ def _plant_args(**params) -> list[str]:
     for k, v in params.items():
         args += ["-p", f"{k}:={v}"]
     return args
-
-
-def _spin(executor, condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return condition()
 
 
 def _commands(k: int) -> dict[str, float]:
@@ -144,10 +84,10 @@ def test_feedback_matches_in_process_plant_bit_for_bit(ros):
     )
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    assert _spin(executor, lambda: len(clocks) == ticks + 1 and len(true_state) == ticks, 40.0), (
+    assert spin_until(executor, lambda: len(clocks) == ticks + 1 and len(true_state) == ticks, 40.0), (
         f"{len(clocks)} clocks, {len(feedback)} feedbacks; plant said:\n{proc.stop()[1]}"
     )
-    _spin(executor, lambda: False, 0.3)  # nothing more may arrive
+    spin_until(executor, lambda: False, 0.3)  # nothing more may arrive
     code, out = proc.stop()
     assert code == 0, out
 
@@ -193,7 +133,7 @@ def test_missing_servo_faults_naming_the_axis(ros):
     node.create_subscription(JointState, "/drive/feedback", on_feedback, LOCKSTEP_QOS)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
-    assert _spin(executor, lambda: proc.p.poll() is not None, 20.0), "plant did not fault"
+    assert spin_until(executor, lambda: proc.p.poll() is not None, 20.0), "plant did not fault"
     code, out = proc.stop()
     assert code == 3, out
     assert "FAULT at tick 0" in out and "/axis_y/command (axis y)" in out
