@@ -216,6 +216,7 @@ class GraphRunner:
             start_mm=start_point,
             clock_mode=self.clock_mode,
             wait_for_subscribers=len(axes) + 2,
+            delay_steps=self.engine.delay_steps,
         )
         params_file = write_parameter_file(params, workdir / "nodes.yaml")
         ros = ["--ros-args", "--params-file", str(params_file)]
@@ -225,7 +226,7 @@ class GraphRunner:
         rclpy.init(context=context, domain_id=self.domain_id)
         watcher = None
         try:
-            watcher = _ClockWatcher(context, self.config.sample_period_s)
+            watcher = _ProgressWatcher(context, self.config.sample_period_s)
             self._start("recorder", "recorder", ["--ros-args", "-p", f"output:={recording}"], workdir)
             self._start("monitor", "monitor", ros, workdir)
             self._start("interpolator", "interpolator", ros, workdir)
@@ -257,7 +258,7 @@ class GraphRunner:
             return GraphRun(summary, None, logs)
         return GraphRun(summary, recording, logs)
 
-    def _wait_for_recorder(self, watcher: _ClockWatcher, topics: list[str]) -> None:
+    def _wait_for_recorder(self, watcher: _ProgressWatcher, topics: list[str]) -> None:
         topics = [*topics, "/cnc/reference", "/monitor/contour_error", "/monitor/tracking_error"]
         deadline = time.monotonic() + self.START_TIMEOUT_S
         while not all(watcher.recorder_publishers.get(t, 0) >= 1 for t in topics):
@@ -269,7 +270,7 @@ class GraphRunner:
                 unmatched = [t for t in topics if watcher.recorder_publishers.get(t, 0) < 1]
                 raise GraphError(f"the recorder matched no publisher of {', '.join(unmatched)}")
 
-    def _follow(self, watcher: _ClockWatcher) -> float:
+    def _follow(self, watcher: _ProgressWatcher) -> float:
         """Wait until the plant has run every tick and the recorder holds every message; returns the
         plant's wall time of the ticks. Progress comes from the recorder (5 Hz): the runner subscribes
         to no per-tick topic, so it costs the graph nothing per tick."""
@@ -391,7 +392,7 @@ def _cpu_seconds(pid: int) -> float:
         return float("nan")
 
 
-class _ClockWatcher:
+class _ProgressWatcher:
     """A small rclpy node of the runner: the recorder's progress and the plant's /diagnostics."""
 
     def __init__(self, context, sample_period_s: float) -> None:

@@ -46,9 +46,11 @@ def node_parameters(
     clock_mode: str = "lockstep",
     wait_for_subscribers: int | None = None,
     peer_timeout_s: float = 10.0,
+    delay_steps: int | None = None,
 ) -> dict[str, dict[str, dict[str, Any]]]:
     """Parameter-file content (node -> ``ros__parameters``) for the graph running ``path``.
 
+    ``delay_steps`` is the ZPETC's causal delay the monitor aligns for (designed here when None).
     ``start_mm`` is the program's start point; the plant places each axis ``initial_offset_mm`` short of
     it, as the engine does. ``ticks`` is how long the plant runs (0: until shut down).
     """
@@ -107,8 +109,8 @@ def node_parameters(
             "dwell_after_s": sim["dwell_after_s"],
         }
     }
-    delay = 0
-    if strategy_flags.zpetc:
+    delay = delay_steps if delay_steps is not None else 0
+    if delay_steps is None and strategy_flags.zpetc:
         from .design_report import servo_design_for_axis
 
         delay = servo_design_for_axis(config, axes[0]).zpetc.preview_steps
