@@ -2,11 +2,13 @@
 
 An executor wakes once per message: at about 2000 ticks/s with ten messages a tick, the wake-ups of
 the nodes that only need to keep up, not to answer at once, cost more CPU than their work and take it
-from the plant and servos on a two-core machine. Here such a node wakes every ``period_s``, takes every
-queued message of each of its subscriptions and hands it to that subscription's own callback, then
-spins its executor with a zero timeout for timers and services. The node class is unchanged: it runs
-as well under ``rclpy.spin(node)``. Nothing is lost while the reader history (the subscription's QoS
-depth) holds what arrives in one period.
+from the plant and servos on a two-core machine. Here such a node wakes every ``period_s`` and takes
+every queued message of each of its subscriptions into that subscription's own callback. Its executor
+(timers, services, parameter requests) runs only every ``executor_period_s``: one zero-timeout
+``spin_once`` of rclpy's executor costs about 0.3 ms (it rebuilds its wait set from every entity of
+the node), as much as a servo's whole tick. The node class is unchanged: it runs as well under
+``rclpy.spin(node)``. Nothing is lost while the reader history (the subscription's QoS depth) holds
+what arrives in one period.
 """
 
 from __future__ import annotations
@@ -40,13 +42,23 @@ def spin_polled(
     executor: Executor,
     period_s: float,
     stop: Callable[[], bool] = lambda: False,
+    executor_period_s: float = 0.1,
+    executor_callbacks: int = 3,
 ) -> None:
-    """Poll ``node``'s subscriptions every ``period_s`` until the context shuts down or ``stop()``."""
+    """Poll ``node``'s subscriptions every ``period_s`` until the context shuts down or ``stop()``.
+
+    Every ``executor_period_s`` the executor runs up to ``executor_callbacks`` ready callbacks (timers,
+    services): a service answers within about ``executor_period_s``.
+    """
     context = node.context
-    next_wake = time.monotonic()
+    next_wake = next_executor = time.monotonic()
     while rclpy.ok(context=context) and not stop():
         take_all(node)
-        executor.spin_once(timeout_sec=0.0)
+        now = time.monotonic()
+        if now >= next_executor:
+            for _ in range(executor_callbacks):
+                executor.spin_once(timeout_sec=0.0)
+            next_executor = now + executor_period_s
         next_wake += period_s
         delay = next_wake - time.monotonic()
         if delay > 0.0:
