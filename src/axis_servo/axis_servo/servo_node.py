@@ -41,6 +41,7 @@ from drive_plant_sim.plant_node import (
     ParamSpec,
     declare,
 )
+from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_joint_state
 
 __all__ = ["DESIGN_PARAMETERS", "MODEL_PARAMETERS", "ServoNode", "main"]
 
@@ -138,20 +139,21 @@ class ServoNode(Node):
 
         self.command_pub = self.create_publisher(JointState, "command", LOCKSTEP_QOS)
         self.estimate_pub = self.create_publisher(JointState, "estimate", RECORD_QOS)
+        # Serialized messages both ways (drive_plant_sim.wire): rclpy's message conversions cost more
+        # per tick than the controller.
         self.reference_sub = self.create_subscription(
-            JointState, "/cnc/reference", self._on_reference, REFERENCE_QOS
+            JointState, "/cnc/reference", self._on_reference, REFERENCE_QOS, raw=True
         )
         self.feedback_sub = self.create_subscription(
-            JointState, "/drive/feedback", self._on_feedback, LOCKSTEP_QOS
+            JointState, "/drive/feedback", self._on_feedback, LOCKSTEP_QOS, raw=True
         )
-        self._command = JointState(name=[self.axis])
-        self._estimate = JointState(name=[self.axis])
+        self._command_encoder = JointStateEncoder([self.axis], 0, 0, 1)
+        self._estimate_encoder = JointStateEncoder([self.axis], 1, 1, 1)
         self._references: dict[int, float] = {}  # tick -> reference (mm)
         # tick -> (xm mm, wm rad/s) waiting for the reference of that tick
         self._pending: dict[int, tuple[float, float]] = {}
         self._pending_since: float | None = None
-        self._ref_index: int | None = None
-        self._fb_index: int | None = None
+        self._joint_index: dict[str, int] = {}  # topic -> index of this axis among the names
         self.next_tick: int | None = None  # the tick expected next (None before the first)
         self.ticks_computed = 0
         self.fault: str | None = None
@@ -204,42 +206,52 @@ class ServoNode(Node):
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ messages
-    def _tick_of(self, msg: JointState) -> int:
-        return stamp_to_tick(msg.header.stamp.sec, msg.header.stamp.nanosec, self.period_ns)
+    def _axis_sample(self, topic: str, data: bytes, with_velocity: bool) -> tuple[int, float, float] | None:
+        """``(tick, position m, velocity)`` of this axis in a serialized JointState; None (logged) if absent.
 
-    def _on_reference(self, msg: JointState) -> None:
-        if (
-            self._ref_index is None
-            or self._ref_index >= len(msg.name)
-            or msg.name[self._ref_index] != self.axis
-        ):
-            if self.axis not in msg.name:
-                self.get_logger().warn(
-                    f"/cnc/reference has no joint {self.axis!r} (names {list(msg.name)})", once=True
-                )
-                return
-            self._ref_index = list(msg.name).index(self.axis)
-        k = self._tick_of(msg)
+        The index of the axis among the names is kept per topic: the names do not change from tick to
+        tick, but they are checked on every message.
+        """
+        try:
+            sec, nanosec, names, position, velocity, _effort = decode_joint_state(data)
+        except (WireFormatError, UnicodeDecodeError) as exc:
+            self.get_logger().warn(f"{topic}: not a JointState ({exc}): ignored")
+            return None
+        i = self._joint_index.get(topic)
+        if i is None or i >= len(names) or names[i] != self.axis:
+            if self.axis not in names:
+                self.get_logger().warn(f"{topic} has no joint {self.axis!r} (names {list(names)})", once=True)
+                return None
+            i = self._joint_index[topic] = names.index(self.axis)
+        if i >= len(position) or (with_velocity and i >= len(velocity)):
+            self.get_logger().warn(
+                f"{topic} without the position or velocity of joint {self.axis!r}: ignored"
+            )
+            return None
+        return stamp_to_tick(sec, nanosec, self.period_ns), position[i], velocity[i] if with_velocity else 0.0
+
+    def _on_reference(self, data: bytes) -> None:
+        """A serialized ``/cnc/reference`` (sensor_msgs/JointState)."""
+        sample = self._axis_sample("/cnc/reference", data, with_velocity=False)
+        if sample is None:
+            return
+        k, position_m, _ = sample
         if self.next_tick is not None and k < self.next_tick:
             return  # already past it
-        self._references[k] = msg.position[self._ref_index] * 1e3
+        self._references[k] = position_m * 1e3
         if self._pending:
             self._run_pending()
 
-    def _on_feedback(self, msg: JointState) -> None:
-        if self._fb_index is None or self._fb_index >= len(msg.name) or msg.name[self._fb_index] != self.axis:
-            if self.axis not in msg.name:
-                self.get_logger().warn(
-                    f"/drive/feedback has no joint {self.axis!r} (names {list(msg.name)})", once=True
-                )
-                return
-            self._fb_index = list(msg.name).index(self.axis)
-        k = self._tick_of(msg)
-        i = self._fb_index
+    def _on_feedback(self, data: bytes) -> None:
+        """A serialized ``/drive/feedback`` (sensor_msgs/JointState)."""
+        sample = self._axis_sample("/drive/feedback", data, with_velocity=True)
+        if sample is None:
+            return
+        k, position_m, velocity_rad_s = sample
         if self.next_tick is not None and k < self.next_tick:
             self.get_logger().warn(f"feedback of tick {k} again (expected {self.next_tick}): ignored")
             return
-        self._pending[k] = (msg.position[i] * 1e3, msg.velocity[i])
+        self._pending[k] = (position_m * 1e3, velocity_rad_s)
         if self._pending_since is None:
             self._pending_since = time.monotonic()
         self._run_pending()
@@ -256,22 +268,31 @@ class ServoNode(Node):
             elif k != self.next_tick:
                 self.get_logger().warn(f"feedback jumped from tick {self.next_tick} to {k}")
             self._compute(k, ref, xm, wm)
-            for old in [t for t in self._references if t <= k]:
-                del self._references[old]
+            refs = self._references
+            refs.pop(k, None)
+            # References arrive in tick order, so the stale ones are at the front of the dict; scanning
+            # the whole dict instead would cost the whole lookahead (10 000 entries) every tick.
+            while refs:
+                oldest = next(iter(refs))
+                if oldest > k:
+                    break
+                del refs[oldest]
             self.next_tick = k + 1
             self._pending_since = time.monotonic() if self._pending else None
 
     def _compute(self, k: int, ref_mm: float, xm_mm: float, wm: float) -> None:
         out = self.controller.update(ref_mm, xm_mm, wm)
-        cmd, est = self._command, self._estimate
-        cmd.header.stamp.sec, cmd.header.stamp.nanosec = tick_to_stamp(k, self.period_ns)
-        est.header.stamp = cmd.header.stamp
-        cmd.effort = [out.command_v]
-        est.position = [out.estimated_position_mm * 1e-3]
-        est.velocity = [out.estimated_velocity_rad_s]
-        est.effort = [out.estimated_disturbance_v]
-        self.command_pub.publish(cmd)
-        self.estimate_pub.publish(est)
+        sec, nanosec = tick_to_stamp(k, self.period_ns)
+        self.command_pub.publish(self._command_encoder.encode(sec, nanosec, (), (), (out.command_v,)))
+        self.estimate_pub.publish(
+            self._estimate_encoder.encode(
+                sec,
+                nanosec,
+                (out.estimated_position_mm * 1e-3,),
+                (out.estimated_velocity_rad_s,),
+                (out.estimated_disturbance_v,),
+            )
+        )
         self.ticks_computed += 1
 
     # ------------------------------------------------------------------ faults

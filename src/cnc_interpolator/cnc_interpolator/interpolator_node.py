@@ -5,16 +5,20 @@ and publishes, on ``/cnc/reference`` (sensor_msgs/JointState, reliable, transien
 ``max(2 * lookahead_ticks, 100)``), the reference of tick ``k`` stamped ``k · Ts``: ``name = ["x", "y"]``,
 ``position`` in metres (``mm * 1e-3``), ``velocity`` in m/s (``mm/s * 1e-3``), ``effort`` empty.
 
-Timing. As soon as it starts, the node publishes ticks ``0 … lookahead_ticks − 1``; then, whenever it
-sees ``/clock`` = ``k · Ts``, every tick up to ``k + lookahead_ticks`` not yet published (normally just
-tick ``k + lookahead_ticks``). Each tick is published exactly once, in order. Past the end of the program
-the end point is held at zero velocity.
+Timing. Ticks of a started program are published up to ``lookahead_ticks`` ahead of the clock; ticks
+that only hold a point at rest (before ``~/start``, past the end of the program) only
+``min(hold_lookahead_ticks, lookahead_ticks)`` ahead. As soon as it starts, the node publishes what
+that allows for clock ``-1`` (with the defaults: the whole of a program shorter than 10 s, so a run of
+the program sends no reference during the motion); then, whenever it sees ``/clock`` = ``k · Ts``, every
+tick it allows for ``k`` not yet published. Each tick is published exactly once, in order. Past the end
+of the program the end point is held at zero velocity, for as long as the clock goes on.
 
 Start. With ``autostart`` true the program starts at tick 0 (the first tick not yet published when the
 node starts). With ``autostart`` false the node publishes the program's start point (zero velocity)
 until the ``~/start`` service (std_srvs/Trigger) is called; the program then starts at the *first tick
-not yet published*, i.e. about ``lookahead_ticks`` ticks after the clock tick at which ``~/start`` was
-handled (the references already sent are never rewritten). ``/cnc/program_info`` tells that tick.
+not yet published*, i.e. about ``min(hold_lookahead_ticks, lookahead_ticks)`` ticks after the clock tick
+at which ``~/start`` was handled (the references already sent are never rewritten).
+``/cnc/program_info`` tells that tick.
 
 Loading. ``~/load`` (std_srvs/Trigger) re-reads the ``path`` parameter and the trajectory parameters
 (set them first, e.g. ``ros2 param set /interpolator path part.ngc``) and loads that program. It is
@@ -58,6 +62,7 @@ from cnc_interpolator.gcode import GCodeError, load_gcode
 from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
 from cnc_interpolator.polled_spin import spin_polled
 from cnc_interpolator.toolpath import paper_circle, paper_diamond
+from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_clock
 
 #: How often the node wakes to read /clock and publish ahead (s); lookahead_ticks must cover it.
 POLL_PERIOD_S = 0.005
@@ -200,7 +205,18 @@ class InterpolatorNode(Node):
             10000,
             ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER,
-                description="ticks published ahead of /clock (>= the ZPETC preview, 2)",
+                description="ticks of a program published ahead of /clock (>= the ZPETC preview, 2)",
+                read_only=True,
+                integer_range=[IntegerRange(from_value=2, to_value=100000, step=1)],
+            ),
+        )
+        self.declare_parameter(
+            "hold_lookahead_ticks",
+            500,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_INTEGER,
+                description="ticks holding a point at rest (before ~/start, after the end) published "
+                "ahead of /clock; capped at lookahead_ticks",
                 read_only=True,
                 integer_range=[IntegerRange(from_value=2, to_value=100000, step=1)],
             ),
@@ -216,6 +232,9 @@ class InterpolatorNode(Node):
         self.sample_period_s = float(self.get_parameter("sample_period_s").value)
         self._period_ns = round(self.sample_period_s * 1e9)
         self.lookahead_ticks = int(self.get_parameter("lookahead_ticks").value)
+        self.hold_lookahead_ticks = min(
+            int(self.get_parameter("hold_lookahead_ticks").value), self.lookahead_ticks
+        )
         self.next_tick = 0  #: first tick not yet published
         self.last_clock_tick: int | None = None
 
@@ -229,21 +248,22 @@ class InterpolatorNode(Node):
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
         self._info_pub = self.create_publisher(String, "/cnc/program_info", latched)
+        # Only the newest /clock matters here: best effort and depth 1 spare the plant's writer the
+        # acknowledgements and this node the takes of every tick.
         clock_qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
-            depth=100,
-            reliability=ReliabilityPolicy.RELIABLE,
+            depth=1,
+            reliability=ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.VOLATILE,
         )
-        self._msg = JointState()
-        self._msg.name = list(AXES)
+        self._encoder = JointStateEncoder(AXES, len(AXES), len(AXES), 0)
 
         self.program = self._load_program()  # raises on a bad program at start: nothing to hold then
         if bool(self.get_parameter("autostart").value):
             self.program.start_tick = self.next_tick
         self._publish_info()
-        self._publish_up_to(self.lookahead_ticks - 1)
-        self.create_subscription(Clock, "/clock", self._on_clock, clock_qos)
+        self._publish_up_to(self.last_tick_allowed(-1))
+        self.create_subscription(Clock, "/clock", self._on_clock, clock_qos, raw=True)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/load", self._on_load)
         self.get_logger().info(
@@ -274,6 +294,7 @@ class InterpolatorNode(Node):
             "motion_end_tick": None,
             "program_ticks": prog.num_samples,
             "lookahead_ticks": self.lookahead_ticks,
+            "hold_lookahead_ticks": self.hold_lookahead_ticks,
         }
         if prog.started:
             info["motion_start_tick"] = prog.start_tick + prog.motion_start_offset
@@ -289,26 +310,41 @@ class InterpolatorNode(Node):
         return end is not None and self.next_tick < end
 
     # -- publishing ---------------------------------------------------------------------------------
+    def last_tick_allowed(self, clock_tick: int) -> int:
+        """The last tick that may be published once ``/clock`` has reached ``clock_tick``.
+
+        Holding ticks go out only a short way ahead: sending 10 s of a resting reference costs every
+        reader of ``/cnc/reference`` a message per tick and tells the servos nothing new.
+        """
+        near = clock_tick + self.hold_lookahead_ticks
+        end = self.program.end_tick
+        if end is None:  # not started: the start point is held
+            return near
+        return min(clock_tick + self.lookahead_ticks, max(near, end - 1))
+
     def _publish_up_to(self, last_tick: int) -> None:
-        msg = self._msg
-        stamp = msg.header.stamp
         period = self._period_ns
         reference = self.program.reference
         publish = self._ref_pub.publish
+        encode = self._encoder.encode
         while self.next_tick <= last_tick:
             k = self.next_tick
-            ns = k * period
-            stamp.sec = ns // 1_000_000_000
-            stamp.nanosec = ns % 1_000_000_000
-            msg.position, msg.velocity = reference(k)
-            publish(msg)
+            sec, nanosec = divmod(k * period, 1_000_000_000)
+            position, velocity = reference(k)
+            publish(encode(sec, nanosec, position, velocity, ()))
             self.next_tick = k + 1
 
-    def _on_clock(self, msg: Clock) -> None:
-        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+    def _on_clock(self, data: bytes) -> None:
+        """A serialized ``/clock`` (rosgraph_msgs/Clock)."""
+        try:
+            sec, nanosec = decode_clock(data)
+        except WireFormatError as exc:
+            self.get_logger().warn(f"/clock: {exc}: ignored")
+            return
+        ns = sec * 1_000_000_000 + nanosec
         k = (ns + self._period_ns // 2) // self._period_ns
         self.last_clock_tick = k
-        self._publish_up_to(k + self.lookahead_ticks)
+        self._publish_up_to(self.last_tick_allowed(k))
 
     # -- services -----------------------------------------------------------------------------------
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:

@@ -63,6 +63,12 @@ from contour_monitor.contour import ContourErrorEstimator
 from contour_monitor.metrics import max_rms_um
 from contour_monitor.statistics import RunningStatistics
 from contour_monitor.tracking import TrackingErrorEstimator
+from drive_plant_sim.wire import (
+    JointStateEncoder,
+    WireFormatError,
+    decode_joint_state,
+    encode_vector3_stamped,
+)
 
 #: How often the monitor wakes to process what arrived (s).
 POLL_PERIOD_S = 0.01
@@ -176,13 +182,15 @@ class MonitorNode(Node):
         self._contour_pub = self.create_publisher(Vector3Stamped, "/monitor/contour_error", _qos(10000))
         self._tracking_pub = self.create_publisher(JointState, "/monitor/tracking_error", _qos(10000))
         self._stats_pub = self.create_publisher(DiagnosticArray, "/monitor/statistics", _qos(10000))
-        self._contour_msg = Vector3Stamped()
-        self._tracking_msg = JointState()
-        self._tracking_msg.name = list(AXES)
+        self._tracking_encoder = JointStateEncoder(AXES, len(AXES), 0, 0)
         self.create_subscription(String, "/cnc/program_info", self._on_program_info, _qos(1, True))
-        self.create_subscription(JointState, "/cnc/reference", self._on_reference, _qos(30000, True))
-        self.create_subscription(JointState, "/drive/feedback", self._on_feedback, _qos(10000))
-        self.create_subscription(JointState, "/drive/true_state", self._on_true_state, _qos(10000))
+        # The per-tick topics as serialized messages (drive_plant_sim.wire): rclpy's conversion to
+        # message objects would cost more than the contour error.
+        self.create_subscription(
+            JointState, "/cnc/reference", self._on_reference, _qos(30000, True), raw=True
+        )
+        self.create_subscription(JointState, "/drive/feedback", self._on_feedback, _qos(10000), raw=True)
+        self.create_subscription(JointState, "/drive/true_state", self._on_true_state, _qos(10000), raw=True)
 
     # -- set-up ---------------------------------------------------------------------------------------
     def _set_period(self, sample_period_s: float) -> None:
@@ -247,36 +255,47 @@ class MonitorNode(Node):
             self._reset_statistics()
 
     # -- inputs ---------------------------------------------------------------------------------------
-    def _tick(self, msg: JointState) -> int:
-        stamp = msg.header.stamp
-        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-        return (ns + self._period_ns // 2) // self._period_ns
+    def _tick_and_xy_mm(self, topic: str, data: bytes) -> tuple[int, tuple[float, float]] | None:
+        """Tick and (x, y) position in mm of a serialized JointState; None (logged) if unusable."""
+        try:
+            sec, nanosec, names, position, _velocity, _effort = decode_joint_state(data)
+            index = self._index.get(topic)
+            if index is None or (names and tuple(names[i] for i in index) != AXES):
+                index = tuple(names.index(a) for a in AXES) if names else (0, 1)
+                self._index[topic] = index
+            xy = (position[index[0]] * 1e3, position[index[1]] * 1e3)
+        except (WireFormatError, UnicodeDecodeError, ValueError, IndexError) as exc:
+            self.get_logger().warn(f"{topic}: no x and y position in the message ({exc}): ignored")
+            return None
+        ns = sec * 1_000_000_000 + nanosec
+        return (ns + self._period_ns // 2) // self._period_ns, xy
 
-    def _xy_mm(self, topic: str, msg: JointState) -> tuple[float, float]:
-        index = self._index.get(topic)
-        if index is None:
-            names = list(msg.name)
-            index = (names.index("x"), names.index("y")) if names else (0, 1)
-            self._index[topic] = index
-        p = msg.position
-        return p[index[0]] * 1e3, p[index[1]] * 1e3
+    def _on_reference(self, data: bytes) -> None:
+        """A serialized ``/cnc/reference``."""
+        sample = self._tick_and_xy_mm("/cnc/reference", data)
+        if sample is not None:
+            self._ref[sample[0]] = sample[1]
+            self._process()
 
-    def _on_reference(self, msg: JointState) -> None:
-        self._ref[self._tick(msg)] = self._xy_mm("/cnc/reference", msg)
-        self._process()
-
-    def _on_feedback(self, msg: JointState) -> None:
-        k = self._tick(msg)
-        self._fb[k] = self._xy_mm("/drive/feedback", msg)
+    def _on_feedback(self, data: bytes) -> None:
+        """A serialized ``/drive/feedback``."""
+        sample = self._tick_and_xy_mm("/drive/feedback", data)
+        if sample is None:
+            return
+        k = sample[0]
+        self._fb[k] = sample[1]
         if self.next_tick is None:
             self.next_tick = k
             if k != 0:
                 self.get_logger().warning(f"first feedback is of tick {k}, not 0")
         self._process()
 
-    def _on_true_state(self, msg: JointState) -> None:
-        self._true[self._tick(msg)] = self._xy_mm("/drive/true_state", msg)
-        self._process()
+    def _on_true_state(self, data: bytes) -> None:
+        """A serialized ``/drive/true_state``."""
+        sample = self._tick_and_xy_mm("/drive/true_state", data)
+        if sample is not None:
+            self._true[sample[0]] = sample[1]
+            self._process()
 
     # -- processing -----------------------------------------------------------------------------------
     def _process(self) -> None:
@@ -311,16 +330,11 @@ class MonitorNode(Node):
                     self.table2_tracking_stats[a].update(v)
         ns = k * self._period_ns
         sec, nanosec = divmod(ns, 1_000_000_000)
-        cmsg = self._contour_msg
-        cmsg.header.stamp.sec, cmsg.header.stamp.nanosec = sec, nanosec
-        cmsg.vector.x = e * 1e-3
-        cmsg.vector.y = e_true * 1e-3
-        self._contour_pub.publish(cmsg)
+        self._contour_pub.publish(encode_vector3_stamped(sec, nanosec, e * 1e-3, e_true * 1e-3, 0.0))
         if tracking is not None:
-            tmsg = self._tracking_msg
-            tmsg.header.stamp.sec, tmsg.header.stamp.nanosec = sec, nanosec
-            tmsg.position = [v * 1e-3 for v in tracking]
-            self._tracking_pub.publish(tmsg)
+            self._tracking_pub.publish(
+                self._tracking_encoder.encode(sec, nanosec, [v * 1e-3 for v in tracking], (), ())
+            )
         self._rest_errors(k, fb, true, ref)
         self.processed += 1
         p = self.program

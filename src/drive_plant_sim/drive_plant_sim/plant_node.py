@@ -36,6 +36,7 @@ from drive_plant_sim.cutting import CuttingForceModel, CuttingParameters, immers
 from drive_plant_sim.drive import DriveParameters, DrivePlant
 from drive_plant_sim.friction import FrictionParameters
 from drive_plant_sim.lockstep import LockstepShutdown, LockstepWaitSet, stamp_to_tick, tick_to_stamp
+from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_joint_state, encode_clock
 
 __all__ = [
     "AXIS_DEFAULTS",
@@ -198,12 +199,6 @@ def drive_parameters_from(values: Mapping[str, Any]) -> DriveParameters:
     return DriveParameters(friction=friction, **kwargs)
 
 
-def _joint_state(names: Sequence[str]) -> JointState:
-    msg = JointState()
-    msg.name = list(names)
-    return msg
-
-
 class PlantNode(Node):
     """The plant node (see the module docstring). ``fault`` is None or the reason of the fault."""
 
@@ -287,15 +282,21 @@ class PlantNode(Node):
         self.feedback_pub = self.create_publisher(JointState, "/drive/feedback", LOCKSTEP_QOS)
         self.true_pub = self.create_publisher(JointState, "/drive/true_state", RECORD_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # Serialized messages both ways (drive_plant_sim.wire): the per-tick conversions of rclpy's
+        # message classes cost more than the plant's step.
         self.command_subs = [
             self.create_subscription(
-                JointState, f"/axis_{a}/command", lambda msg, a=a: self._on_command(a, msg), LOCKSTEP_QOS
+                JointState,
+                f"/axis_{a}/command",
+                lambda data, a=a: self._on_command(a, data),
+                LOCKSTEP_QOS,
+                raw=True,
             )
             for a in self.axes
         ]
-        self._clock_msg = Clock()
-        self._feedback = _joint_state(self.axes)
-        self._true = _joint_state(self.axes)
+        n = len(self.axes)
+        self._feedback_encoder = JointStateEncoder(self.axes, n, n, 0)
+        self._true_encoder = JointStateEncoder(self.axes, n, n, n)
         self.tick = 0
         self.started = False
         self.finished = False
@@ -369,38 +370,50 @@ class PlantNode(Node):
         header_stamp.sec, header_stamp.nanosec = tick_to_stamp(tick, self.period_ns)
 
     def _publish_tick(self) -> None:
-        k = self.tick
-        fb, tr = self._feedback, self._true
-        self._stamp(k, fb.header.stamp)
+        sec, nanosec = tick_to_stamp(self.tick, self.period_ns)
         drives = self._drives
-        fb.position = [d.measured_position_mm * 1e-3 for d in drives]
-        fb.velocity = [d.measured_velocity_rad_s for d in drives]
         # The feedback first: the servos compute u(k) while the plant publishes the rest of tick k.
-        self.feedback_pub.publish(fb)
-        clock = self._clock_msg
-        self._stamp(k, clock.clock)
-        self.clock_pub.publish(clock)
-        tr.header.stamp = fb.header.stamp
-        tr.position = [d.true_position_mm * 1e-3 for d in drives]
-        tr.velocity = [d.true_velocity_rad_s for d in drives]
-        tr.effort = [d.disturbance_torque_nm for d in drives]
-        self.true_pub.publish(tr)
+        self.feedback_pub.publish(
+            self._feedback_encoder.encode(
+                sec,
+                nanosec,
+                [d.measured_position_mm * 1e-3 for d in drives],
+                [d.measured_velocity_rad_s for d in drives],
+                (),
+            )
+        )
+        self.clock_pub.publish(encode_clock(sec, nanosec))
+        self.true_pub.publish(
+            self._true_encoder.encode(
+                sec,
+                nanosec,
+                [d.true_position_mm * 1e-3 for d in drives],
+                [d.true_velocity_rad_s for d in drives],
+                [d.disturbance_torque_nm for d in drives],
+            )
+        )
 
-    def _on_command(self, axis: str, msg: JointState) -> None:
+    def _on_command(self, axis: str, data: bytes) -> None:
+        """A serialized ``/axis_<axis>/command`` (sensor_msgs/JointState)."""
         if self.fault or self.finished:
             return
-        if msg.name and msg.name[0] != axis:
-            self.get_logger().warn(f"/axis_{axis}/command carries joint {msg.name[0]!r}: ignored")
+        try:
+            sec, nanosec, names, _position, _velocity, effort = decode_joint_state(data)
+        except (WireFormatError, UnicodeDecodeError) as exc:
+            self.get_logger().warn(f"/axis_{axis}/command not a JointState ({exc}): ignored")
             return
-        if not msg.effort:
+        if names and names[0] != axis:
+            self.get_logger().warn(f"/axis_{axis}/command carries joint {names[0]!r}: ignored")
+            return
+        if not effort:
             self.get_logger().warn(f"/axis_{axis}/command without effort: ignored")
             return
-        k = stamp_to_tick(msg.header.stamp.sec, msg.header.stamp.nanosec, self.period_ns)
+        k = stamp_to_tick(sec, nanosec, self.period_ns)
         self.commands_received += 1
         if self.clock_mode == "wall":
             if k > self._newest_tick[axis]:
                 self._newest_tick[axis] = k
-                self._held[axis] = float(msg.effort[0])
+                self._held[axis] = effort[0]
             return
         if k != self.tick or not self.started:
             self.get_logger().warn(f"/axis_{axis}/command for tick {k} while at tick {self.tick}: ignored")
@@ -408,7 +421,7 @@ class PlantNode(Node):
         if axis in self._commands:
             self.get_logger().warn(f"second /axis_{axis}/command for tick {k}: ignored")
             return
-        self._commands[axis] = float(msg.effort[0])
+        self._commands[axis] = effort[0]
         if len(self._commands) == len(self.axes):
             self._advance(self._commands)
             self._commands = {}
@@ -418,8 +431,7 @@ class PlantNode(Node):
         self.tick += 1
         self._last_progress = time.monotonic()
         if self.ticks and self.tick >= self.ticks:
-            self._stamp(self.tick, self._clock_msg.clock)
-            self.clock_pub.publish(self._clock_msg)
+            self.clock_pub.publish(encode_clock(*tick_to_stamp(self.tick, self.period_ns)))
             self.finished = True
             wall_s = time.perf_counter() - self._run_started
             self.get_logger().info(f"finished after {self.tick} ticks in {wall_s:.3f} s")
@@ -555,7 +567,7 @@ def main(args: Sequence[str] | None = None) -> int:
     finally:
         if node is not None:
             if node.clock_mode == "wall" and node.started and not node.finished:
-                node._report_wall()
+                node._report_wall(time.perf_counter() - node._run_started)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
