@@ -221,7 +221,13 @@ class PlantNode(Node):
             self,
             "wait_for_subscribers",
             len(self.axes) + 2,
-            p(int, "subscriptions /drive/feedback needs before tick 0 (default: axes + 2)", 0, 1000),
+            p(
+                int,
+                "subscriptions /drive/feedback needs before tick 0 (default: axes + 2); those beyond the "
+                "servos (monitor, recorder) must subscribe to /drive/true_state too",
+                0,
+                1000,
+            ),
         )
         self.peer_timeout_s = declare(
             self,
@@ -329,6 +335,12 @@ class PlantNode(Node):
         have = self.feedback_pub.get_subscription_count()
         if have < self.wait_for_subscribers:
             missing.append(f"/drive/feedback subscribers {have}/{self.wait_for_subscribers}")
+        # The readers of the feedback that are not servos (monitor, recorder) record the true state too:
+        # a tick sent before they match is lost to them (volatile).
+        want = max(self.wait_for_subscribers - len(self.axes), 0)
+        have = self.true_pub.get_subscription_count()
+        if have < want:
+            missing.append(f"/drive/true_state subscribers {have}/{want}")
         for a, sub in zip(self.axes, self.command_subs, strict=True):
             if sub.get_publisher_count() < 1:
                 missing.append(f"publisher of /axis_{a}/command (servo of axis {a})")
@@ -337,18 +349,31 @@ class PlantNode(Node):
     #: Seconds all peers must have been matched before tick 0.
     START_SETTLE_S = 0.3
 
+    def ready_to_start(self) -> bool:
+        """Every peer matched, and for ``START_SETTLE_S`` already (call it repeatedly while waiting).
+
+        Matched here does not yet mean matched at the other end: a reader that has not yet discovered
+        this plant's writer drops what it sends (volatile), and a servo that misses tick 0 stalls the
+        run. Discovery is let settle both ways before the first tick.
+        """
+        if self.missing_peers():
+            self._matched_since = None
+            return False
+        if self._matched_since is None:
+            self._matched_since = time.monotonic()
+        return time.monotonic() - self._matched_since >= self.START_SETTLE_S
+
     def _try_start(self) -> None:
         if self.started or self.fault:
             self._start_timer.cancel()
             return
-        if not self.missing_peers():
-            # Matched here does not yet mean matched at the other end: a servo that has not discovered
-            # this writer drops tick 0. Let discovery settle both ways before the first tick.
-            if self._matched_since is None:
-                self._matched_since = time.monotonic()
-            if time.monotonic() - self._matched_since >= self.START_SETTLE_S:
-                self.start()
-        elif self.startup_timeout_s > 0 and time.monotonic() - self._start_time > self.startup_timeout_s:
+        if self.ready_to_start():
+            self.start()
+        elif (
+            self._matched_since is None
+            and self.startup_timeout_s > 0
+            and time.monotonic() - self._start_time > self.startup_timeout_s
+        ):
             self.set_fault("peers not matched within startup_timeout_s: " + "; ".join(self.missing_peers()))
 
     def start(self) -> None:
@@ -527,7 +552,7 @@ def run_lockstep(node: PlantNode) -> int:
     node._watchdog.cancel()
     with LockstepWaitSet(node, node.command_subs) as loop:
         startup = node.startup_timeout_s if node.startup_timeout_s > 0 else None
-        if not loop.spin_until(lambda: not node.missing_peers(), startup):
+        if not loop.spin_until(node.ready_to_start, startup, poll_s=0.02):
             node.set_fault("peers not matched within startup_timeout_s: " + "; ".join(node.missing_peers()))
             return EXIT_FAULT
         node.start()

@@ -3,7 +3,7 @@
 Checks: the feedback equals, bit for bit, an in-process DrivePlant stepped with the same parameters, seed
 and commands; the encoder reading is a whole number of counts (10/4096 mm); /clock advances exactly one
 tick per command set and ends with ticks·Ts; a missing servo faults naming its axis (exit code 3);
-SIGINT exits cleanly. Each test runs on its own ROS_DOMAIN_ID (44-47).
+SIGINT exits cleanly. Each test runs on its own ROS_DOMAIN_ID (44-48).
 """
 
 from __future__ import annotations
@@ -138,6 +138,30 @@ def test_missing_servo_faults_naming_the_axis(ros):
     assert code == 3, out
     assert "FAULT at tick 0" in out and "/axis_y/command (axis y)" in out
     assert "axis x)" not in out.split("FAULT", 1)[1].splitlines()[0]
+
+
+def test_waits_for_the_true_state_readers_then_settles_before_tick_0(ros):
+    # Three feedback readers for two axes: the third (a monitor or recorder) must read the true state too.
+    proc, ctx = ros(48, _plant_args(ticks=5, wait_for_subscribers=3, peer_timeout_s=20.0))
+    node = rclpy.create_node("plant_tester", context=ctx)
+    for a in "xy":
+        node.create_publisher(JointState, f"/axis_{a}/command", LOCKSTEP_QOS)
+    feedback_at: list[float] = []
+    for _ in range(3):
+        node.create_subscription(
+            JointState, "/drive/feedback", lambda m: feedback_at.append(time.monotonic()), LOCKSTEP_QOS
+        )
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    assert not spin_until(executor, lambda: bool(feedback_at), 2.0), (
+        "tick 0 before /drive/true_state had a reader"
+    )
+    subscribed_at = time.monotonic()
+    node.create_subscription(JointState, "/drive/true_state", lambda m: None, RECORD_QOS)
+    assert spin_until(executor, lambda: bool(feedback_at), 20.0), "no tick 0 once every reader was there"
+    assert feedback_at[0] - subscribed_at >= 0.29  # START_SETTLE_S after the last match, at least
+    code, out = proc.stop()
+    assert code == 0, out
 
 
 def test_sigint_exits_cleanly_while_waiting_for_peers(ros):
