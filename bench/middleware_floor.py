@@ -3,8 +3,9 @@
 One "plant" process publishes ``/clock`` and ``/drive/feedback`` + ``/drive/true_state`` (JointState) for
 tick k and waits for ``/axis_x/command`` and ``/axis_y/command`` of tick k from two "servo" processes,
 which answer every feedback with a command (+ an ``estimate``), exactly the topics, types and QoS of the
-real nodes, through the same :class:`drive_plant_sim.lockstep.LockstepWaitSet` loop, but without the plant
-model or the controller. The tick rate of this graph bounds the real graph's from above.
+real nodes, through the same :class:`drive_plant_sim.lockstep.LockstepWaitSet` loop and the same
+serialized messages (:mod:`drive_plant_sim.wire`, raw takes and publishes), but without the plant model
+or the controller. The tick rate of this graph bounds the real graph's from above.
 
     .venv/bin/python bench/middleware_floor.py --ticks 3000 --repeats 5
 
@@ -29,10 +30,6 @@ AXES = ("x", "y")
 PERIOD_NS = 1_000_000
 
 
-def _stamp(msg, k: int) -> None:
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * PERIOD_NS, 1_000_000_000)
-
-
 def run_plant(ticks: int, timeout_s: float) -> int:
     import rclpy
     from rosgraph_msgs.msg import Clock
@@ -40,6 +37,7 @@ def run_plant(ticks: int, timeout_s: float) -> int:
 
     from drive_plant_sim.lockstep import LockstepWaitSet
     from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS
+    from drive_plant_sim.wire import JointStateEncoder, decode_stamp, encode_clock
 
     rclpy.init()
     node = rclpy.create_node("floor_plant")
@@ -48,31 +46,26 @@ def run_plant(ticks: int, timeout_s: float) -> int:
     true_pub = node.create_publisher(JointState, "/drive/true_state", RECORD_QOS)
     state = {"k": 0, "got": set()}
 
-    def on_command(axis: str, msg: JointState) -> None:
-        k = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // PERIOD_NS
-        if k == state["k"]:
+    def on_command(axis: str, data: bytes) -> None:
+        sec, nanosec = decode_stamp(data)
+        if sec * 1000 + nanosec // PERIOD_NS == state["k"]:
             state["got"].add(axis)
 
     subs = [
         node.create_subscription(
-            JointState, f"/axis_{a}/command", lambda m, a=a: on_command(a, m), LOCKSTEP_QOS
+            JointState, f"/axis_{a}/command", lambda m, a=a: on_command(a, m), LOCKSTEP_QOS, raw=True
         )
         for a in AXES
     ]
-    clock, fb, tr = Clock(), JointState(name=list(AXES)), JointState(name=list(AXES))
+    n = len(AXES)
+    fb_encoder, true_encoder = JointStateEncoder(AXES, n, n, 0), JointStateEncoder(AXES, n, n, n)
+    zeros = [0.0] * n
 
     def publish(k: int) -> None:
-        clock.clock.sec, clock.clock.nanosec = divmod(k * PERIOD_NS, 1_000_000_000)
-        clock_pub.publish(clock)
-        _stamp(fb, k)
-        tr.header.stamp = fb.header.stamp
-        fb.position = [0.0, 0.0]
-        fb.velocity = [0.0, 0.0]
-        tr.position = [0.0, 0.0]
-        tr.velocity = [0.0, 0.0]
-        tr.effort = [0.0, 0.0]
-        fb_pub.publish(fb)
-        true_pub.publish(tr)
+        sec, nanosec = divmod(k * PERIOD_NS, 1_000_000_000)
+        fb_pub.publish(fb_encoder.encode(sec, nanosec, zeros, zeros, ()))  # first, as the plant does
+        clock_pub.publish(encode_clock(sec, nanosec))
+        true_pub.publish(true_encoder.encode(sec, nanosec, zeros, zeros, zeros))
 
     with LockstepWaitSet(node, subs) as loop:
         matched = loop.spin_until(
@@ -95,8 +88,7 @@ def run_plant(ticks: int, timeout_s: float) -> int:
                 print(json.dumps({"error": f"no command for tick {k}"}), flush=True)
                 return 3
         wall = time.perf_counter() - t0
-        clock.clock.sec, clock.clock.nanosec = divmod(ticks * PERIOD_NS, 1_000_000_000)
-        clock_pub.publish(clock)
+        clock_pub.publish(encode_clock(*divmod(ticks * PERIOD_NS, 1_000_000_000)))
     print(json.dumps({"ticks": ticks, "wall_s": wall}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
@@ -109,22 +101,20 @@ def run_servo(axis: str) -> int:
 
     from drive_plant_sim.lockstep import LockstepShutdown, LockstepWaitSet
     from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS
+    from drive_plant_sim.wire import JointStateEncoder, decode_joint_state
 
     rclpy.init()
     node = rclpy.create_node("floor_servo", namespace=f"/axis_{axis}")
     cmd_pub = node.create_publisher(JointState, "command", LOCKSTEP_QOS)
     est_pub = node.create_publisher(JointState, "estimate", RECORD_QOS)
-    cmd, est = JointState(name=[axis]), JointState(name=[axis])
+    cmd_encoder, est_encoder = JointStateEncoder([axis], 0, 0, 1), JointStateEncoder([axis], 1, 1, 1)
 
-    def on_feedback(msg: JointState) -> None:
-        cmd.header.stamp = msg.header.stamp
-        est.header.stamp = msg.header.stamp
-        cmd.effort = [0.0]
-        est.position, est.velocity, est.effort = [0.0], [0.0], [0.0]
-        cmd_pub.publish(cmd)
-        est_pub.publish(est)
+    def on_feedback(data: bytes) -> None:
+        sec, nanosec, *_ = decode_joint_state(data)  # decoded whole, as the servo does
+        cmd_pub.publish(cmd_encoder.encode(sec, nanosec, (), (), (0.0,)))
+        est_pub.publish(est_encoder.encode(sec, nanosec, (0.0,), (0.0,), (0.0,)))
 
-    sub = node.create_subscription(JointState, "/drive/feedback", on_feedback, LOCKSTEP_QOS)
+    sub = node.create_subscription(JointState, "/drive/feedback", on_feedback, LOCKSTEP_QOS, raw=True)
     try:
         with LockstepWaitSet(node, [sub]) as loop:
             while True:

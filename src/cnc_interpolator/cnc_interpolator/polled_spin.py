@@ -52,10 +52,12 @@ def spin_polled(
     """
     context = node.context
     next_wake = next_executor = time.monotonic()
-    while rclpy.ok(context=context) and not stop():
+    while not stop() and rclpy.ok(context=context):
         take_all(node)
         now = time.monotonic()
         if now >= next_executor:
+            if not rclpy.ok(context=context):  # shut down (a signal) while taking
+                break
             for _ in range(executor_callbacks):
                 executor.spin_once(timeout_sec=0.0)
             next_executor = now + executor_period_s

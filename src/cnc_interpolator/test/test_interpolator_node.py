@@ -49,11 +49,11 @@ def _tick(msg: JointState) -> int:
     return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000
 
 
-def _listen(g: Graph):
+def _listen(g: Graph, depth: int = 1000):
     refs: list[JointState] = []
     infos: list[dict] = []
     latched = QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
     )
     g.node.create_subscription(JointState, "/cnc/reference", refs.append, latched)
     g.node.create_subscription(
@@ -180,3 +180,41 @@ def test_start_and_load_services(graph, tmp_path):
     for k in range(s, s + 40 + LOOKAHEAD):
         assert list(by_tick[k].position) == pos_m[k - s]
     assert info["motion_start_tick"] == s + round(interp.motion_start_s / 0.001)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("graph", [63], indirect=True)
+def test_resting_ticks_go_out_only_hold_lookahead_ahead(graph):
+    refs, infos, clock = _listen(graph, depth=5000)
+    hold, lookahead = 20, 5000
+    n = Interpolator(paper_circle(), None, SETTINGS).num_samples
+    assert hold < n < lookahead
+    graph.start(
+        "interpolator",
+        *PARAMS,
+        "-p",
+        f"lookahead_ticks:={lookahead}",
+        "-p",
+        f"hold_lookahead_ticks:={hold}",
+    )
+    # The whole program before any clock, and not one resting tick past its end (clock -1 + 20 < n - 1).
+    assert graph.spin_until(lambda: len(refs) >= n and infos, 10.0)
+    assert graph.spin_until(lambda: clock.get_subscription_count() >= 1)
+    graph.spin_until(lambda: False, 0.3)
+    assert [_tick(m) for m in refs] == list(range(n))
+    assert infos[-1]["hold_lookahead_ticks"] == hold
+    # Clocks up to n - 21 allow nothing new: max(k + 20, n - 1) = n - 1.
+    for k in (0, n // 2, n - 21):
+        _publish_clock(clock, k)
+    graph.spin_until(lambda: False, 0.3)
+    assert len(refs) == n
+    # From clock n - 20 on, the end point at rest, 20 ticks ahead of the clock.
+    _publish_clock(clock, n - 20)
+    assert graph.spin_until(lambda: len(refs) >= n + 1)
+    _publish_clock(clock, n + 5)
+    assert graph.spin_until(lambda: len(refs) >= n + 26)
+    graph.spin_until(lambda: False, 0.3)
+    assert [_tick(m) for m in refs] == list(range(n + 26))
+    end = [float(v) * 1e-3 for v in Interpolator(paper_circle(), None, SETTINGS).position_mm[-1]]
+    for m in refs[n:]:
+        assert list(m.position) == end and list(m.velocity) == [0.0, 0.0]

@@ -1,0 +1,113 @@
+"""cnc_interpolator.polled_spin: every message reaches its callback once, in order; timers and services
+still run, at the executor cadence; the loop ends on stop() and on shutdown."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_msgs.msg import Int64  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from cnc_interpolator.polled_spin import spin_polled, take_all  # noqa: E402
+
+DOMAIN_ID = 64  # this package's node tests use 60-79
+
+
+@pytest.fixture
+def context(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def _wait_matched(pubs, timeout_s=10.0):
+    deadline = time.monotonic() + timeout_s
+    while any(p.get_subscription_count() < 1 for p in pubs):
+        assert time.monotonic() < deadline, "subscription not matched"
+        time.sleep(0.01)
+
+
+def test_take_all_hands_every_queued_message_to_its_own_callback(context):
+    node = rclpy.create_node("polled", context=context)
+    talker = rclpy.create_node("talker", context=context)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    got_a, got_b = [], []
+    node.create_subscription(Int64, "a", lambda m: got_a.append(m.data), qos)
+    node.create_subscription(Int64, "b", got_b.append, qos, raw=True)
+    pub_a, pub_b = talker.create_publisher(Int64, "a", qos), talker.create_publisher(Int64, "b", qos)
+    _wait_matched([pub_a, pub_b])
+    for i in range(300):
+        pub_a.publish(Int64(data=i))
+        pub_b.publish(Int64(data=-i))
+    deadline = time.monotonic() + 10.0
+    taken = 0
+    while len(got_a) < 300 or len(got_b) < 300:
+        assert time.monotonic() < deadline, (len(got_a), len(got_b))
+        taken += take_all(node)
+        time.sleep(0.01)
+    assert taken == 600
+    assert got_a == list(range(300))
+    # raw subscriptions get the serialized bytes: 4 bytes of encapsulation + the int64
+    assert all(isinstance(b, bytes) for b in got_b)
+    assert [int.from_bytes(b[4:12], "little", signed=True) for b in got_b] == [-i for i in range(300)]
+    assert take_all(node) == 0
+    node.destroy_node()
+    talker.destroy_node()
+
+
+def test_spin_polled_runs_timers_and_services_and_stops(context):
+    node = rclpy.create_node("polled", context=context)
+    client_node = rclpy.create_node("client", context=context)
+    fired = []
+    node.create_timer(0.05, lambda: fired.append(time.monotonic()))
+    node.create_service(Trigger, "~/ping", lambda req, resp: setattr(resp, "success", True) or resp)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    client = client_node.create_client(Trigger, "/polled/ping")
+    assert client.wait_for_service(timeout_sec=10.0)
+    future = client.call_async(Trigger.Request())
+    client_executor = SingleThreadedExecutor(context=context)
+    client_executor.add_node(client_node)
+
+    polls = []
+    t0 = time.monotonic()
+
+    def stop() -> bool:
+        polls.append(time.monotonic())
+        client_executor.spin_once(timeout_sec=0.0)
+        return time.monotonic() - t0 > 1.0
+
+    spin_polled(node, executor, 0.005, stop=stop, executor_period_s=0.1)
+    assert future.done() and future.result().success
+    # Polled every 5 ms (sleep may overshoot, never undershoot on average)...
+    assert 60 <= len(polls) <= 201, len(polls)
+    # ...but the executor only every 0.1 s: the 20 Hz timer fires about 10 times in 1 s, not 20.
+    assert 6 <= len(fired) <= 12, len(fired)
+    node.destroy_node()
+    client_node.destroy_node()
+
+
+def test_spin_polled_ends_when_the_context_shuts_down(context):
+    node = rclpy.create_node("polled", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    t0 = time.monotonic()
+
+    def stop() -> bool:
+        if time.monotonic() - t0 > 0.2:
+            rclpy.shutdown(context=context)
+        return False
+
+    spin_polled(node, executor, 0.01, stop=stop)
+    assert not rclpy.ok(context=context)
+    assert time.monotonic() - t0 < 5.0
