@@ -164,7 +164,11 @@ class GraphRunner:
                 stdout=out,
                 stderr=subprocess.STDOUT,
                 env=self._env(),
-                start_new_session=True,  # its own process group: we can signal it and all it starts
+                # Its own process group (we signal it and all it starts), but not its own session: with
+                # Linux's autogroups every session is scheduled as a group of its own, and a nice value
+                # ranks a process only within its group, so the background nodes' nice 19 below would
+                # give the critical path nothing (measured: 0.71x -> 0.93x real time, median of 5 each).
+                process_group=0,
             )
         if kind in self.BACKGROUND:
             # The lockstep's critical path is plant -> servos -> plant; the nodes that only have to keep
