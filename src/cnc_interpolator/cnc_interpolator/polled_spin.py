@@ -43,7 +43,7 @@ def spin_polled(
     period_s: float,
     stop: Callable[[], bool] = lambda: False,
     executor_period_s: float = 0.1,
-    executor_callbacks: int = 1,
+    executor_callbacks: int = 3,
 ) -> None:
     """Poll ``node``'s subscriptions every ``period_s`` until the context shuts down or ``stop()``.
 
