@@ -13,6 +13,7 @@ what arrives in one period.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 
@@ -51,6 +52,9 @@ def spin_polled(
     services): a service answers within about ``executor_period_s``.
     """
     context = node.context
+    # As drive_plant_sim.lockstep: what exists now lives for the whole run; keep the collector off it.
+    gc.collect()
+    gc.freeze()
     next_wake = next_executor = time.monotonic()
     while not stop() and rclpy.ok(context=context):
         take_all(node)

@@ -24,6 +24,7 @@ This uses rclpy's internal pybind API (``rclpy.impl.implementation_singleton.rcl
 from __future__ import annotations
 
 import contextlib
+import gc
 import time
 from collections.abc import Callable, Sequence
 
@@ -95,12 +96,18 @@ class LockstepWaitSet:
         )
         self._count = 0
         self.messages_taken = 0
+        # Everything allocated so far (modules, numpy, rclpy, the node) lives for the whole run: move it
+        # out of the collector's reach, so that the collections the per-tick allocations trigger scan
+        # only what the loop itself allocated. A full collection of the ~130 000 objects a servo holds at
+        # this point takes 33 ms on the development machine (33 ticks of stall), 0.01 ms once frozen.
+        gc.collect()
+        gc.freeze()
 
     def close(self) -> None:
         """Release the guard conditions (the wait set itself is freed with this object)."""
-        for gc in (self._sigint_gc, self.wake_guard):
+        for guard in (self._sigint_gc, self.wake_guard):
             with contextlib.suppress(Exception):  # already gone at shutdown
-                gc.destroy()
+                guard.destroy()
 
     def __enter__(self) -> LockstepWaitSet:
         return self

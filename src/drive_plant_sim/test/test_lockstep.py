@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 
@@ -79,6 +80,19 @@ def test_spin_until_times_out(context):
         assert not loop.spin_until(lambda: bool(got), 0.3)
         assert 0.25 < time.monotonic() - t0 < 2.0
         assert loop.dispatch(0.05) == 0
+
+
+def test_objects_alive_at_start_are_frozen_out_of_the_collector(context):
+    _, b, _, sub, _ = _pair(context)
+    gc.unfreeze()
+    try:
+        with LockstepWaitSet(b, [sub]):
+            frozen = gc.get_freeze_count()
+            # The node, rclpy and everything imported: far more than a per-tick loop allocates.
+            assert frozen > 10_000, frozen
+            assert gc.isenabled()  # what the loop allocates is still collected
+    finally:
+        gc.unfreeze()
 
 
 def test_services_and_parameters_keep_working(context):
