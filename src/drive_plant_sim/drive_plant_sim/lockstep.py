@@ -15,7 +15,9 @@ is that third variant, packaged so that a node stays an ordinary rclpy node:
 * the rclpy signal guard condition is in the wait set too: SIGINT/SIGTERM (rclpy installs handlers for
   both at ``rclpy.init``) wake the wait at once and :class:`LockstepShutdown` is raised;
 * :meth:`LockstepWaitSet.spin_until` gives the peer timeout: it returns False when the condition did not
-  become true within the timeout, and the caller faults naming what is missing.
+  become true within the timeout, and the caller faults naming what is missing;
+* constructing it calls ``gc.freeze()``: the objects alive at that point (the node, rclpy, numpy) are
+  left out of every later collection, which would otherwise stall a tick for tens of milliseconds.
 
 This uses rclpy's internal pybind API (``rclpy.impl.implementation_singleton.rclpy_implementation``), as
 ``rclpy.wait_for_message`` and the executors do; signatures checked against rclpy of ROS 2 Jazzy.
