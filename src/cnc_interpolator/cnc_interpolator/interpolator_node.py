@@ -64,8 +64,9 @@ from cnc_interpolator.polled_spin import spin_polled
 from cnc_interpolator.toolpath import paper_circle, paper_diamond
 from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_clock
 
-#: How often the node wakes to read /clock and publish ahead (s); lookahead_ticks must cover it.
-POLL_PERIOD_S = 0.005
+#: How often the node wakes to read /clock and publish ahead (s); hold_lookahead_ticks must cover it
+#: at the fastest tick rate (500 ticks at 5x real time: 0.1 s).
+POLL_PERIOD_S = 0.02
 
 __all__ = ["AXES", "InterpolatorNode", "build_interpolator", "main", "reference_qos"]
 
