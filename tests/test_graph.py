@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -64,6 +65,10 @@ def circle_runs(tmp_path_factory):
     config = load_config()
     out = tmp_path_factory.mktemp("graph")
     runs = []
+    # The runner's temporary directory (node logs, parameter file) goes away after a good run.
+    scratch = out / "scratch"
+    scratch.mkdir()
+    saved_tempdir, tempfile.tempdir = tempfile.tempdir, str(scratch)
     for i, domain in enumerate((80, 81)):
         runner = GraphRunner(
             config,
@@ -79,6 +84,8 @@ def circle_runs(tmp_path_factory):
         finally:
             runner.stop_all()
         assert wait_gone(domain) == []
+        assert list(scratch.iterdir()) == [], "the runner left its temporary directory behind"
+    tempfile.tempdir = saved_tempdir
     engine = Engine(config, "circle", "zpetc+ppc+dc+ffric", seed=3).run()
     return runs, engine
 

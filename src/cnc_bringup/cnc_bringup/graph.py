@@ -22,7 +22,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -89,7 +89,6 @@ class GraphRun:
 
     summary: dict[str, Any]
     recording: Path | None
-    logs: dict[str, Path] = field(default_factory=dict)
 
 
 class GraphRunner:
@@ -203,8 +202,23 @@ class GraphRunner:
                 c.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
 
     def run(self) -> GraphRun:
-        """Start the graph, run the program, stop the graph, and report."""
+        """Start the graph, run the program, stop the graph, and report.
+
+        The node logs and parameter file live in a temporary directory: removed after a good run, kept
+        (and named in the error) after a failed one.
+        """
         workdir = Path(tempfile.mkdtemp(prefix="cnc-run-"))
+        try:
+            run = self._run(workdir)
+        except GraphError as exc:
+            raise GraphError(f"{exc}\n(node logs kept in {workdir})") from exc
+        except BaseException:
+            print(f"cnc run: node logs kept in {workdir}", file=sys.stderr)
+            raise
+        shutil.rmtree(workdir, ignore_errors=True)
+        return run
+
+    def _run(self, workdir: Path) -> GraphRun:
         recording = self.record if self.record is not None else workdir / "run.mcap"
         if recording.exists():
             raise GraphError(f"{recording} exists: refusing to overwrite a recording")
@@ -256,11 +270,7 @@ class GraphRunner:
             c = failed[0]
             raise GraphError(f"{c.name} exited with {c.popen.returncode}:\n{c.tail()}")
         summary = self._report(recording, wall_s, diagnostics)
-        logs = {c.name: c.log_path for c in self.children}
-        if self.record is None:
-            recording.unlink(missing_ok=True)
-            return GraphRun(summary, None, logs)
-        return GraphRun(summary, recording, logs)
+        return GraphRun(summary, None if self.record is None else recording)
 
     def _wait_for_recorder(self, watcher: _ProgressWatcher, topics: list[str]) -> None:
         topics = [*topics, "/cnc/reference", "/monitor/contour_error", "/monitor/tracking_error"]
@@ -290,6 +300,11 @@ class GraphRunner:
             if watcher.clock_ticks != last_progress[0]:
                 last_progress = (watcher.clock_ticks, time.monotonic())
             elif watcher.clock_ticks > 0 and time.monotonic() - last_progress[1] > self.STALL_TIMEOUT_S:
+                if watcher.clock_ticks > end_tick:
+                    raise GraphError(
+                        f"the plant ran every tick (the recorder holds {watcher.clock_ticks} /clock) but its "
+                        f"final /diagnostics did not reach the runner within {self.STALL_TIMEOUT_S:.0f} s"
+                    )
                 raise GraphError(
                     f"the graph stalled at tick {watcher.clock_ticks}: "
                     f"no progress for {self.STALL_TIMEOUT_S:.0f} s"
@@ -309,6 +324,17 @@ class GraphRunner:
         expected["/monitor/tracking_error"] = end_tick - self.engine.delay_steps
         expected["/monitor/statistics"] = -(-end_tick // 100)  # every 100 ticks, the last one final
         expected["/clock"] = end_tick + 1
+        # And every reference the interpolator sends for the last clock (the end point held 0.5 s on):
+        # stopping it earlier would make the recording depend on how far it had got.
+        from cnc_interpolator.interpolator_node import (
+            DEFAULT_HOLD_LOOKAHEAD_TICKS,
+            DEFAULT_LOOKAHEAD_TICKS,
+            last_tick_allowed,
+        )
+
+        expected["/cnc/reference"] = 1 + last_tick_allowed(
+            end_tick, end_tick, DEFAULT_LOOKAHEAD_TICKS, DEFAULT_HOLD_LOOKAHEAD_TICKS
+        )
         deadline = time.monotonic() + self.DRAIN_TIMEOUT_S
         while time.monotonic() < deadline:
             if all(watcher.recorded.get(t, 0) >= n for t, n in expected.items()):
@@ -403,7 +429,6 @@ class _ProgressWatcher:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
 
         self.node = Node("cnc_run", context=context)
@@ -415,8 +440,11 @@ class _ProgressWatcher:
         self.diagnostics: dict[str, str] = {}
         self.recorded: dict[str, int] = {}
         self.recorder_publishers: dict[str, int] = {}
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, qos)
+        # The plant's /diagnostics is latched (transient local): its final status reaches this node
+        # even when this reader matched the plant's writer only after the run ended.
+        from drive_plant_sim.plant_node import DIAGNOSTICS_QOS
+
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, DIAGNOSTICS_QOS)
         self.node.create_subscription(String, "/recorder/progress", self._on_progress, 10)
 
     @property

@@ -64,11 +64,15 @@ from cnc_interpolator.polled_spin import spin_polled
 from cnc_interpolator.toolpath import paper_circle, paper_diamond
 from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_clock
 
+#: Default ``lookahead_ticks`` and ``hold_lookahead_ticks`` (machine.yaml does not set them).
+DEFAULT_LOOKAHEAD_TICKS = 10000
+DEFAULT_HOLD_LOOKAHEAD_TICKS = 500
+
 #: How often the node wakes to read /clock and publish ahead (s); hold_lookahead_ticks must cover it
 #: at the fastest tick rate (500 ticks at 5x real time: 0.1 s).
 POLL_PERIOD_S = 0.02
 
-__all__ = ["AXES", "InterpolatorNode", "build_interpolator", "main", "reference_qos"]
+__all__ = ["AXES", "InterpolatorNode", "build_interpolator", "last_tick_allowed", "main", "reference_qos"]
 
 #: Axes of the XY reference, in the order of the JointState arrays.
 AXES = ("x", "y")
@@ -117,6 +121,22 @@ def _float_descriptor(description: str, low: float, high: float, read_only: bool
         read_only=read_only,
         floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)],
     )
+
+
+def last_tick_allowed(
+    clock_tick: int, end_tick: int | None, lookahead_ticks: int, hold_lookahead_ticks: int
+) -> int:
+    """The last reference tick the interpolator publishes once ``/clock`` has reached ``clock_tick``.
+
+    Ticks of the program (up to ``end_tick``, the absolute tick count through its end; None before
+    ``~/start``) go out ``lookahead_ticks`` ahead, ticks that only hold a point at rest
+    ``min(hold_lookahead_ticks, lookahead_ticks)`` ahead: sending 10 s of a resting reference costs every
+    reader of ``/cnc/reference`` a message per tick and tells the servos nothing new.
+    """
+    near = clock_tick + min(hold_lookahead_ticks, lookahead_ticks)
+    if end_tick is None:  # not started: the start point is held
+        return near
+    return min(clock_tick + lookahead_ticks, max(near, end_tick - 1))
 
 
 class _Program:
@@ -203,7 +223,7 @@ class InterpolatorNode(Node):
         )
         self.declare_parameter(
             "lookahead_ticks",
-            10000,
+            DEFAULT_LOOKAHEAD_TICKS,
             ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER,
                 description="ticks of a program published ahead of /clock (>= the ZPETC preview, 2)",
@@ -213,7 +233,7 @@ class InterpolatorNode(Node):
         )
         self.declare_parameter(
             "hold_lookahead_ticks",
-            500,
+            DEFAULT_HOLD_LOOKAHEAD_TICKS,
             ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER,
                 description="ticks holding a point at rest (before ~/start, after the end) published "
@@ -249,12 +269,13 @@ class InterpolatorNode(Node):
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
         self._info_pub = self.create_publisher(String, "/cnc/program_info", latched)
-        # Only the newest /clock matters here: best effort and depth 1 spare the plant's writer the
-        # acknowledgements and this node the takes of every tick.
+        # Only the newest /clock matters here: depth 1 spares this node the takes of every tick. Reliable
+        # all the same, so that the last clock of a run (its end) always arrives: the references this
+        # node then sends must not depend on timing, or two runs of one seed would record different ones.
         clock_qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
             depth=1,
-            reliability=ReliabilityPolicy.BEST_EFFORT,
+            reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE,
         )
         self._encoder = JointStateEncoder(AXES, len(AXES), len(AXES), 0)
@@ -312,16 +333,10 @@ class InterpolatorNode(Node):
 
     # -- publishing ---------------------------------------------------------------------------------
     def last_tick_allowed(self, clock_tick: int) -> int:
-        """The last tick that may be published once ``/clock`` has reached ``clock_tick``.
-
-        Holding ticks go out only a short way ahead: sending 10 s of a resting reference costs every
-        reader of ``/cnc/reference`` a message per tick and tells the servos nothing new.
-        """
-        near = clock_tick + self.hold_lookahead_ticks
-        end = self.program.end_tick
-        if end is None:  # not started: the start point is held
-            return near
-        return min(clock_tick + self.lookahead_ticks, max(near, end - 1))
+        """The last tick that may be published once ``/clock`` has reached ``clock_tick``."""
+        return last_tick_allowed(
+            clock_tick, self.program.end_tick, self.lookahead_ticks, self.hold_lookahead_ticks
+        )
 
     def _publish_up_to(self, last_tick: int) -> None:
         period = self._period_ns

@@ -28,7 +28,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -58,6 +58,13 @@ LOCKSTEP_QOS = QoSProfile(
 )
 #: QoS of /drive/true_state, /axis_*/estimate.
 RECORD_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+#: QoS of /diagnostics (faults, the run's wall time): reliable, transient local, the last 10.
+DIAGNOSTICS_QOS = QoSProfile(
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+)
 
 
 @dataclass(frozen=True)
@@ -287,7 +294,8 @@ class PlantNode(Node):
         self.clock_pub = self.create_publisher(Clock, "/clock", LOCKSTEP_QOS)
         self.feedback_pub = self.create_publisher(JointState, "/drive/feedback", LOCKSTEP_QOS)
         self.true_pub = self.create_publisher(JointState, "/drive/true_state", RECORD_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # Latched: a reader that matches late (a runner, `ros2 topic echo`) still gets the final status.
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         # Serialized messages both ways (drive_plant_sim.wire): the per-tick conversions of rclpy's
         # message classes cost more than the plant's step.
         self.command_subs = [
