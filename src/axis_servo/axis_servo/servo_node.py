@@ -31,7 +31,13 @@ from axis_servo.axis_model import AxisModelParameters
 from axis_servo.controller import AxisController, ControlStrategy, DacSettings, FrictionFeedforward
 from axis_servo.design import ServoDesignSettings, design_servo
 from drive_plant_sim.friction import FrictionParameters
-from drive_plant_sim.lockstep import LockstepShutdown, LockstepWaitSet, stamp_to_tick, tick_to_stamp
+from drive_plant_sim.lockstep import (
+    LockstepShutdown,
+    LockstepWaitSet,
+    exit_if_teardown_hangs,
+    stamp_to_tick,
+    tick_to_stamp,
+)
 from drive_plant_sim.plant_node import (
     AXIS_DEFAULTS,
     AXIS_PARAMETERS,
@@ -336,6 +342,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"servo: {exc}", file=sys.stderr)
         code = 2
     finally:
+        exit_if_teardown_hangs("servo", code)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -27,6 +27,9 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import os
+import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 
@@ -37,7 +40,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 
-__all__ = ["LockstepShutdown", "LockstepWaitSet", "stamp_to_tick", "tick_to_stamp"]
+__all__ = ["LockstepShutdown", "LockstepWaitSet", "exit_if_teardown_hangs", "stamp_to_tick", "tick_to_stamp"]
 
 
 class LockstepShutdown(Exception):  # noqa: N818 - not an error: a request to stop
@@ -201,3 +204,26 @@ class LockstepWaitSet:
             self.dispatch(wait)
             if condition():
                 return True
+
+
+def exit_if_teardown_hangs(name: str, code: int, timeout_s: float = 5.0) -> threading.Timer:
+    """Exit the process with ``code`` if it is still alive ``timeout_s`` from now (call before teardown).
+
+    Destroying the node and shutting rclpy down (FastDDS participant teardown) has been seen to hang
+    once in a few hundred runs, deaf to SIGINT and SIGTERM, after the run itself had ended well. The
+    node has nothing left to save by then, so the process says so and exits instead of waiting for the
+    runner's SIGKILL.
+    """
+
+    def force() -> None:
+        print(
+            f"{name}: shutdown still running after {timeout_s:g} s: exiting with {code}",
+            file=sys.stderr,
+            flush=True,
+        )
+        os._exit(code)
+
+    timer = threading.Timer(timeout_s, force)
+    timer.daemon = True
+    timer.start()
+    return timer

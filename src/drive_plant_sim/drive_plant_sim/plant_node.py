@@ -35,7 +35,13 @@ from sensor_msgs.msg import JointState
 from drive_plant_sim.cutting import CuttingForceModel, CuttingParameters, immersion_angles_rad
 from drive_plant_sim.drive import DriveParameters, DrivePlant
 from drive_plant_sim.friction import FrictionParameters
-from drive_plant_sim.lockstep import LockstepShutdown, LockstepWaitSet, stamp_to_tick, tick_to_stamp
+from drive_plant_sim.lockstep import (
+    LockstepShutdown,
+    LockstepWaitSet,
+    exit_if_teardown_hangs,
+    stamp_to_tick,
+    tick_to_stamp,
+)
 from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_joint_state, encode_clock
 
 __all__ = [
@@ -598,6 +604,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"plant: {exc}", file=sys.stderr)
         code = 2
     finally:
+        exit_if_teardown_hangs("plant", code)
         if node is not None:
             if node.clock_mode == "wall" and node.started and not node.finished:
                 node._report_wall(time.perf_counter() - node._run_started)
