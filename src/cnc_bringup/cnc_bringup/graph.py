@@ -265,11 +265,22 @@ class GraphRunner:
             if watcher is not None:
                 watcher.destroy()
             rclpy.shutdown(context=context)
-        failed = [c for c in self.children if c.popen.returncode not in (0, -signal.SIGINT, 130)]
+        # A node that ignored SIGINT after the run and had to be terminated or killed by stop_all() did
+        # not fail the run: everything it sent is in the recording (checked below). Seen now and then
+        # with a servo whose rclpy/FastDDS shutdown hangs; reported, not hidden.
+        forced = {n: sig for n, sig in self.shutdown.items() if sig in ("SIGTERM", "SIGKILL")}
+        failed = [
+            c
+            for c in self.children
+            if c.popen.returncode not in (0, -signal.SIGINT, 130) and c.name not in forced
+        ]
         if failed:
             c = failed[0]
             raise GraphError(f"{c.name} exited with {c.popen.returncode}:\n{c.tail()}")
+        for name, sig in forced.items():
+            print(f"cnc run: {name} did not exit on SIGINT after the run; ended with {sig}", file=sys.stderr)
         summary = self._report(recording, wall_s, diagnostics)
+        summary["forced_shutdown"] = forced
         return GraphRun(summary, None if self.record is None else recording)
 
     def _wait_for_recorder(self, watcher: _ProgressWatcher, topics: list[str]) -> None:
