@@ -176,8 +176,10 @@ def test_recording_is_readable_by_mcap_ros2(circle_runs):
     assert any(m.name == "rosbag2" for m in metadata)
 
 
-def _cnc_run(domain_id: int, *args: str) -> subprocess.Popen:
+def _cnc_run(domain_id: int, *args: str, tmpdir: Path | None = None) -> subprocess.Popen:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    if tmpdir is not None:
+        env["TMPDIR"] = str(tmpdir)
     return subprocess.Popen(
         [sys.executable, "-m", "cnc_bringup.cli", "run", "--no-progress", *args],
         env=env,
@@ -209,7 +211,9 @@ def test_cnc_run_json_and_no_process_left(tmp_path):
 
 def test_ctrl_c_stops_every_process(tmp_path):
     domain = 83
-    proc = _cnc_run(domain, "--path", "circle", "--strategy", "ppc")
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    proc = _cnc_run(domain, "--path", "circle", "--strategy", "ppc", tmpdir=scratch)
     try:
         deadline = time.monotonic() + 60
         while len(processes_of_domain(domain)) < 7 and time.monotonic() < deadline:  # runner + 6 nodes
@@ -223,6 +227,7 @@ def test_ctrl_c_stops_every_process(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted" in err
     assert wait_gone(domain) == []
+    assert list(scratch.iterdir()) == [], "an interrupted run left its temporary directory"
 
 
 def test_wall_clock_mode_reports_its_deadline_misses():

@@ -212,6 +212,9 @@ class GraphRunner:
             run = self._run(workdir)
         except GraphError as exc:
             raise GraphError(f"{exc}\n(node logs kept in {workdir})") from exc
+        except KeyboardInterrupt:  # Ctrl-C: stopped on purpose, nothing to look into
+            shutil.rmtree(workdir, ignore_errors=True)
+            raise
         except BaseException:
             print(f"cnc run: node logs kept in {workdir}", file=sys.stderr)
             raise
