@@ -62,6 +62,7 @@ from cnc_interpolator.gcode import GCodeError, load_gcode
 from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
 from cnc_interpolator.polled_spin import spin_polled
 from cnc_interpolator.toolpath import paper_circle, paper_diamond
+from drive_plant_sim.lockstep import stamp_to_tick, tick_to_stamp
 from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_clock
 
 #: Default ``lookahead_ticks`` and ``hold_lookahead_ticks`` (machine.yaml does not set them).
@@ -345,7 +346,7 @@ class InterpolatorNode(Node):
         encode = self._encoder.encode
         while self.next_tick <= last_tick:
             k = self.next_tick
-            sec, nanosec = divmod(k * period, 1_000_000_000)
+            sec, nanosec = tick_to_stamp(k, period)
             position, velocity = reference(k)
             publish(encode(sec, nanosec, position, velocity, ()))
             self.next_tick = k + 1
@@ -357,8 +358,7 @@ class InterpolatorNode(Node):
         except WireFormatError as exc:
             self.get_logger().warn(f"/clock: {exc}: ignored")
             return
-        ns = sec * 1_000_000_000 + nanosec
-        k = (ns + self._period_ns // 2) // self._period_ns
+        k = stamp_to_tick(sec, nanosec, self._period_ns)
         self.last_clock_tick = k
         self._publish_up_to(self.last_tick_allowed(k))
 

@@ -63,6 +63,7 @@ from contour_monitor.contour import ContourErrorEstimator
 from contour_monitor.metrics import max_rms_um
 from contour_monitor.statistics import RunningStatistics
 from contour_monitor.tracking import TrackingErrorEstimator
+from drive_plant_sim.lockstep import stamp_to_tick, tick_to_stamp
 from drive_plant_sim.wire import (
     JointStateEncoder,
     WireFormatError,
@@ -267,8 +268,7 @@ class MonitorNode(Node):
         except (WireFormatError, UnicodeDecodeError, ValueError, IndexError) as exc:
             self.get_logger().warn(f"{topic}: no x and y position in the message ({exc}): ignored")
             return None
-        ns = sec * 1_000_000_000 + nanosec
-        return (ns + self._period_ns // 2) // self._period_ns, xy
+        return stamp_to_tick(sec, nanosec, self._period_ns), xy
 
     def _on_reference(self, data: bytes) -> None:
         """A serialized ``/cnc/reference``."""
@@ -328,8 +328,7 @@ class MonitorNode(Node):
             if tracking is not None:
                 for a, v in zip(AXES, tracking, strict=True):
                     self.table2_tracking_stats[a].update(v)
-        ns = k * self._period_ns
-        sec, nanosec = divmod(ns, 1_000_000_000)
+        sec, nanosec = tick_to_stamp(k, self._period_ns)
         self._contour_pub.publish(encode_vector3_stamped(sec, nanosec, e * 1e-3, e_true * 1e-3, 0.0))
         if tracking is not None:
             self._tracking_pub.publish(
@@ -376,8 +375,7 @@ class MonitorNode(Node):
 
     def publish_statistics(self, k: int, final: bool = False) -> None:
         arr = DiagnosticArray()
-        ns = k * self._period_ns
-        arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        arr.header.stamp.sec, arr.header.stamp.nanosec = tick_to_stamp(k, self._period_ns)
         for name, stats in self.statistics().items():
             um = max_rms_um(stats)
             arr.status.append(
