@@ -286,14 +286,17 @@ class GraphRunner:
         summary["forced_shutdown"] = forced
         return GraphRun(summary, None if self.record is None else recording)
 
+    def _raise_if_a_node_exited(self) -> None:
+        for c in self.children:
+            if c.popen.poll() is not None:
+                raise GraphError(f"{c.name} exited early with {c.popen.returncode}:\n{c.tail()}")
+
     def _wait_for_recorder(self, watcher: _ProgressWatcher, topics: list[str]) -> None:
         topics = [*topics, "/cnc/reference", "/monitor/contour_error", "/monitor/tracking_error"]
         deadline = time.monotonic() + self.START_TIMEOUT_S
         while not all(watcher.recorder_publishers.get(t, 0) >= 1 for t in topics):
             watcher.spin_once(0.05)
-            for c in self.children:
-                if c.popen.poll() is not None:
-                    raise GraphError(f"{c.name} exited early with {c.popen.returncode}:\n{c.tail()}")
+            self._raise_if_a_node_exited()
             if time.monotonic() > deadline:
                 unmatched = [t for t in topics if watcher.recorder_publishers.get(t, 0) < 1]
                 raise GraphError(f"the recorder matched no publisher of {', '.join(unmatched)}")
@@ -323,9 +326,7 @@ class GraphRunner:
                     f"the graph stalled at tick {watcher.clock_ticks}: "
                     f"no progress for {self.STALL_TIMEOUT_S:.0f} s"
                 )
-            for c in self.children:
-                if c.popen.poll() is not None:
-                    raise GraphError(f"{c.name} exited early with {c.popen.returncode}:\n{c.tail()}")
+            self._raise_if_a_node_exited()
             if watcher.clock_ticks == 0 and time.monotonic() - started > self.START_TIMEOUT_S:
                 raise GraphError(f"no /clock within {self.START_TIMEOUT_S:.0f} s: the graph did not start")
             bar.update(min(watcher.clock_ticks, end_tick) * self.config.sample_period_s, watcher.rtf())
