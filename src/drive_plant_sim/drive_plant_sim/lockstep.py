@@ -209,10 +209,11 @@ class LockstepWaitSet:
 def exit_if_teardown_hangs(name: str, code: int, timeout_s: float = 5.0) -> threading.Timer:
     """Exit the process with ``code`` if it is still alive ``timeout_s`` from now (call before teardown).
 
-    Destroying the node and shutting rclpy down (FastDDS participant teardown) has been seen to hang
-    once in a few hundred runs, deaf to SIGINT and SIGTERM, after the run itself had ended well. The
-    node has nothing left to save by then, so the process says so and exits instead of waiting for the
-    runner's SIGKILL.
+    Destroying the node and shutting rclpy down (FastDDS participant teardown) may hang after the run
+    itself has ended; the node has nothing left to save by then, so the process says so and exits. This
+    guards the teardown only: the servo that stayed deaf to SIGINT and SIGTERM twice in about 40 graph
+    runs (cnc run kills it and reports ``forced_shutdown``) was not ended by it, so that hang happens
+    before the teardown, and its cause is not known.
     """
 
     def force() -> None:
