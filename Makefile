@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-PACKAGES := cnc_interpolator axis_servo drive_plant_sim contour_monitor cnc_bringup
+PACKAGES := cnc_core cnc_ros cnc_interpolator axis_servo drive_plant_sim contour_monitor cnc_bringup
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp

@@ -17,8 +17,8 @@ import statistics
 import time
 from pathlib import Path
 
-from cnc_bringup.config import load_config
 from cnc_bringup.engine import Engine
+from cnc_core.config import load_config
 
 STRATEGIES = ("ppc", "ppc+dc", "zpetc+ppc+dc", "zpetc+ppc+dc+ffric")
 

@@ -22,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import middleware_floor  # noqa: E402
 
-from cnc_bringup.config import load_config  # noqa: E402
 from cnc_bringup.graph import GraphRunner  # noqa: E402
+from cnc_core.config import load_config  # noqa: E402
 
 STRATEGY = "zpetc+ppc+dc+ffric"
 

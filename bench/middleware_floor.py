@@ -3,8 +3,8 @@
 One "plant" process publishes ``/clock`` and ``/drive/feedback`` + ``/drive/true_state`` (JointState) for
 tick k and waits for ``/axis_x/command`` and ``/axis_y/command`` of tick k from two "servo" processes,
 which answer every feedback with a command (+ an ``estimate``), exactly the topics, types and QoS of the
-real nodes, through the same :class:`drive_plant_sim.lockstep.LockstepWaitSet` loop and the same
-serialized messages (:mod:`drive_plant_sim.wire`, raw takes and publishes), but without the plant model
+real nodes, through the same :class:`cnc_ros.lockstep.LockstepWaitSet` loop and the same
+serialized messages (:mod:`cnc_ros.wire`, raw takes and publishes), but without the plant model
 or the controller. The tick rate of this graph bounds the real graph's from above.
 
     .venv/bin/python bench/middleware_floor.py --ticks 3000 --repeats 5
@@ -35,9 +35,9 @@ def run_plant(ticks: int, timeout_s: float) -> int:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from drive_plant_sim.lockstep import LockstepWaitSet
+    from cnc_ros.lockstep import LockstepWaitSet
+    from cnc_ros.wire import JointStateEncoder, decode_stamp, encode_clock
     from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS
-    from drive_plant_sim.wire import JointStateEncoder, decode_stamp, encode_clock
 
     rclpy.init()
     node = rclpy.create_node("floor_plant")
@@ -99,9 +99,9 @@ def run_servo(axis: str) -> int:
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from drive_plant_sim.lockstep import LockstepShutdown, LockstepWaitSet
+    from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet
+    from cnc_ros.wire import JointStateEncoder, decode_joint_state
     from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS
-    from drive_plant_sim.wire import JointStateEncoder, decode_joint_state
 
     rclpy.init()
     node = rclpy.create_node("floor_servo", namespace=f"/axis_{axis}")

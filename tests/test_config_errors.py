@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from cnc_bringup.cli import main
-from cnc_bringup.config import ConfigError, default_config_path, parse_config
+from cnc_core.config import ConfigError, default_config_path, parse_config
 
 GOOD = default_config_path().read_text()
 

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from cnc_bringup.config import load_config
 from cnc_bringup.engine import Engine
 from cnc_bringup.graph import GraphRunner
+from cnc_core.config import load_config
 
 pytestmark = pytest.mark.slow
 

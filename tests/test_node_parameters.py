@@ -5,9 +5,9 @@ from pathlib import Path
 
 import yaml
 
-from cnc_bringup.config import load_config
 from cnc_bringup.engine import Engine
 from cnc_bringup.node_parameters import node_parameters, parameter_file_text
+from cnc_core.config import load_config
 
 CONFIG = Path(__file__).resolve().parents[1] / "src" / "cnc_bringup" / "config"
 

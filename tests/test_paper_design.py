@@ -10,9 +10,10 @@ import math
 import numpy as np
 import pytest
 
+from axis_servo.build import design_for_axis
 from axis_servo.kalman import pole_natural_frequency_damping
-from cnc_bringup.config import load_config
-from cnc_bringup.design_report import design_summary, servo_design_for_axis
+from cnc_bringup.design_report import design_summary
+from cnc_core.config import load_config
 
 import paper
 
@@ -22,7 +23,7 @@ AXES = ("x", "y")
 @pytest.fixture(scope="module")
 def designs():
     config = load_config()
-    return {a: servo_design_for_axis(config, a) for a in AXES}
+    return {a: design_for_axis(config, a) for a in AXES}
 
 
 def _printed(value, decimals=6):

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from cnc_bringup.cli import main
-from cnc_bringup.config import load_config
 from cnc_bringup.engine import Engine
 from cnc_bringup.table2 import TABLE2
+from cnc_core.config import load_config
 
 import paper
 

@@ -7,6 +7,8 @@
   <maintainer email="maintainers@cnc-feed-drive-emulator.invalid">CNC feed-drive emulator maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>cnc_core</exec_depend>
+  <exec_depend>cnc_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <exec_depend>rclpy</exec_depend>

@@ -28,43 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drive_plant_sim.dac import quantise_dac
-from drive_plant_sim.friction import FrictionParameters, branch_friction_nm
+from cnc_core.dac import quantise_dac
+from cnc_core.friction import FrictionParameters, branch_friction_nm
+from cnc_core.strategy import ControlStrategy
 
 from .design import ServoDesign
-
-#: The four strategies of Table 2, by the names used on the command line, in topics and in reports.
-STRATEGY_NAMES = ("ppc", "ppc+dc", "zpetc+ppc+dc", "zpetc+ppc+dc+ffric")
-
-
-@dataclass(frozen=True)
-class ControlStrategy:
-    """Which parts of the control scheme are active."""
-
-    disturbance_cancellation: bool = True
-    zpetc: bool = True
-    friction_feedforward: bool = True
-
-    @classmethod
-    def from_name(cls, name: str) -> ControlStrategy:
-        """One of :data:`STRATEGY_NAMES`."""
-        parts = set(name.lower().split("+"))
-        if name.lower() not in STRATEGY_NAMES:
-            raise ValueError(f"unknown strategy {name!r} (allowed: {', '.join(STRATEGY_NAMES)})")
-        return cls(
-            disturbance_cancellation="dc" in parts,
-            zpetc="zpetc" in parts,
-            friction_feedforward="ffric" in parts,
-        )
-
-    @property
-    def name(self) -> str:
-        """The Table 2 name; raises for a combination the paper did not test (e.g. ZPETC without DC)."""
-        parts = (
-            (["zpetc"] if self.zpetc else []) + ["ppc"] + (["dc"] if self.disturbance_cancellation else [])
-        )
-        parts += ["ffric"] if self.friction_feedforward else []
-        return "+".join(parts)
 
 
 @dataclass(frozen=True)

@@ -28,16 +28,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 
 from axis_servo.axis_model import AxisModelParameters
-from axis_servo.controller import AxisController, ControlStrategy, DacSettings, FrictionFeedforward
+from axis_servo.controller import AxisController, DacSettings, FrictionFeedforward
 from axis_servo.design import ServoDesignSettings, design_servo
-from drive_plant_sim.friction import FrictionParameters
-from drive_plant_sim.lockstep import (
-    LockstepShutdown,
-    LockstepWaitSet,
-    exit_if_teardown_hangs,
-    stamp_to_tick,
-    tick_to_stamp,
-)
+from cnc_core.friction import FrictionParameters
+from cnc_core.strategy import ControlStrategy
+from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
+from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet, exit_if_teardown_hangs
+from cnc_ros.wire import JointStateEncoder, WireFormatError, decode_joint_state
 from drive_plant_sim.plant_node import (
     AXIS_DEFAULTS,
     AXIS_PARAMETERS,
@@ -47,7 +44,6 @@ from drive_plant_sim.plant_node import (
     ParamSpec,
     declare,
 )
-from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_joint_state
 
 __all__ = ["DESIGN_PARAMETERS", "MODEL_PARAMETERS", "ServoNode", "main"]
 
@@ -141,11 +137,11 @@ class ServoNode(Node):
             DacSettings(bits=model["dac_bits"], range_v=float(model["dac_range_v"])),
         )
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.period_ns = round(settings.sample_period_s * 1e9)
+        self.period_ns = period_ns(settings.sample_period_s)
 
         self.command_pub = self.create_publisher(JointState, "command", LOCKSTEP_QOS)
         self.estimate_pub = self.create_publisher(JointState, "estimate", RECORD_QOS)
-        # Serialized messages both ways (drive_plant_sim.wire): rclpy's message conversions cost more
+        # Serialized messages both ways (cnc_ros.wire): rclpy's message conversions cost more
         # per tick than the controller.
         self.reference_sub = self.create_subscription(
             JointState, "/cnc/reference", self._on_reference, REFERENCE_QOS, raw=True

@@ -5,15 +5,10 @@ import numpy as np
 import pytest
 
 from axis_servo.axis_model import AxisModelParameters
-from axis_servo.controller import (
-    STRATEGY_NAMES,
-    AxisController,
-    ControlStrategy,
-    DacSettings,
-    FrictionFeedforward,
-)
+from axis_servo.controller import AxisController, DacSettings, FrictionFeedforward
 from axis_servo.design import ServoDesignSettings, design_servo
-from drive_plant_sim.friction import FrictionParameters
+from cnc_core.friction import FrictionParameters
+from cnc_core.strategy import STRATEGY_NAMES, ControlStrategy
 
 X_AXIS = AxisModelParameters(6.4898, 0.4769, 0.007650, 0.0321, 10.0)
 X_FRICTION = FrictionParameters(3.647, -2.702, 2.0, -2.0, 2.205, -1.656, 2.0, -2.0)

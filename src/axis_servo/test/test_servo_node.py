@@ -27,10 +27,11 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from axis_servo.axis_model import AxisModelParameters  # noqa: E402
-from axis_servo.controller import AxisController, ControlStrategy, FrictionFeedforward  # noqa: E402
+from axis_servo.controller import AxisController, FrictionFeedforward  # noqa: E402
 from axis_servo.design import ServoDesignSettings, design_servo  # noqa: E402
-from drive_plant_sim.friction import FrictionParameters  # noqa: E402
-from drive_plant_sim.testing import node_processes, spin_until  # noqa: E402
+from cnc_core.friction import FrictionParameters  # noqa: E402
+from cnc_core.strategy import ControlStrategy  # noqa: E402
+from cnc_ros.harness import node_processes, spin_until  # noqa: E402
 
 SERVO = shutil.which("servo", path=str(Path(sys.executable).parent))
 pytestmark = pytest.mark.skipif(SERVO is None, reason="the servo executable is not installed in the venv")

@@ -11,9 +11,8 @@ import signal
 import sys
 from pathlib import Path
 
+from cnc_core.config import ConfigError, load_config
 from cnc_interpolator.gcode import GCodeError
-
-from .config import ConfigError, load_config
 
 
 def _add_design(sub: argparse._SubParsersAction) -> None:
@@ -28,10 +27,12 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_design(args: argparse.Namespace) -> int:
-    from .design_report import design_summary, format_report, servo_design_for_axis, write_bode_plots
+    from axis_servo.build import design_for_axis
+
+    from .design_report import design_summary, format_report, write_bode_plots
 
     config = load_config(args.config)
-    design = servo_design_for_axis(config, args.axis)
+    design = design_for_axis(config, args.axis)
     summary = design_summary(design, args.axis)
     if args.json:
         print(json.dumps(summary))
@@ -44,7 +45,7 @@ def _run_design(args: argparse.Namespace) -> int:
 
 
 def _add_sim(sub: argparse._SubParsersAction) -> None:
-    from axis_servo.controller import STRATEGY_NAMES
+    from cnc_core.strategy import STRATEGY_NAMES
 
     p = sub.add_parser("sim", help="run a program through the in-process engine (no middleware)")
     p.add_argument("--path", default="circle", help="circle, diamond, or a G-code file (.ngc)")
@@ -117,7 +118,7 @@ def _run_compare(args: argparse.Namespace) -> int:
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
-    from axis_servo.controller import STRATEGY_NAMES
+    from cnc_core.strategy import STRATEGY_NAMES
 
     p = sub.add_parser("run", help="run a program through the ROS 2 node graph, one process per node")
     p.add_argument("--path", default="circle", help="circle, diamond, or a G-code file (.ngc)")

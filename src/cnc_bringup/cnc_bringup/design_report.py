@@ -7,16 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from axis_servo.design import ServoDesign, design_servo
+from axis_servo.design import ServoDesign
 from axis_servo.frequency_response import discrete_response
 from axis_servo.kalman import pole_natural_frequency_damping
-
-from .config import MachineConfig
-
-
-def servo_design_for_axis(config: MachineConfig, axis: str) -> ServoDesign:
-    """Run :func:`axis_servo.design.design_servo` on one configured axis."""
-    return design_servo(config.axis_model_parameters(axis), config.servo_design_settings())
 
 
 def _complex_list(values: np.ndarray) -> list[list[float]]:

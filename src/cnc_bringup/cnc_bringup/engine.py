@@ -16,16 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from axis_servo.controller import AxisController, ControlStrategy, DacSettings
-from axis_servo.design import ServoDesign, design_servo
+from axis_servo.build import axis_controller, design_for_axis
+from axis_servo.design import ServoDesign
+from cnc_core.config import MachineConfig
+from cnc_core.strategy import ControlStrategy
+from cnc_interpolator.build import interpolator_settings
 from cnc_interpolator.gcode import load_gcode
 from cnc_interpolator.interpolator import Interpolator
 from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
 from contour_monitor.analysis import errors_and_metrics
-from drive_plant_sim.cutting import CuttingForceModel
-from drive_plant_sim.drive import DrivePlant
-
-from .config import MachineConfig
+from drive_plant_sim.build import drive_plant
 
 #: Built-in paths of Section 5.
 BUILTIN_PATHS = {"circle": paper_circle, "diamond": paper_diamond}
@@ -139,29 +139,10 @@ class Engine:
         self.cutting = cutting
         self.axes = PATH_AXES
         self.toolpath, feeds = load_path(path, config)
-        self.interpolator = Interpolator(self.toolpath, feeds, config.interpolator_settings())
-        settings = config.servo_design_settings()
-        self.designs = designs or {
-            a: design_servo(config.axis_model_parameters(a), settings) for a in self.axes
-        }
-        self.controllers = {
-            a: AxisController(
-                self.designs[a],
-                self.strategy,
-                config.friction_feedforward(a),
-                DacSettings(bits=config.axis(a)["dac_bits"], range_v=config.axis(a)["dac_range_v"]),
-            )
-            for a in self.axes
-        }
-        model = CuttingForceModel(config.cutting_parameters()) if cutting else None
-        self.plant = DrivePlant(
-            {a: config.drive_parameters(a) for a in self.axes},
-            config.sample_period_s,
-            seed,
-            substeps=config.simulation["plant_substeps"],
-            cutting=model,
-            cutting_axes=self.axes,
-        )
+        self.interpolator = Interpolator(self.toolpath, feeds, interpolator_settings(config))
+        self.designs = designs or {a: design_for_axis(config, a) for a in self.axes}
+        self.controllers = {a: axis_controller(config, a, self.strategy, self.designs[a]) for a in self.axes}
+        self.plant = drive_plant(config, self.axes, seed, cutting)
         start = self.interpolator.position_mm[0]
         offset = config.simulation["initial_offset_mm"]
         # The table starts short of the start point, as a previous positioning move would leave it.

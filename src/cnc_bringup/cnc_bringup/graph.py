@@ -26,7 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .config import MachineConfig
+from cnc_core.config import MachineConfig
+
 from .engine import Engine
 from .node_parameters import node_parameters, write_parameter_file
 

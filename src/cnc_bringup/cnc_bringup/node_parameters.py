@@ -13,9 +13,8 @@ from typing import Any
 
 import yaml
 
-from axis_servo.controller import ControlStrategy
-
-from .config import MachineConfig
+from cnc_core.config import MachineConfig
+from cnc_core.strategy import ControlStrategy
 
 #: Header of the generated parameter file.
 HEADER = (
@@ -111,9 +110,9 @@ def node_parameters(
     }
     delay = delay_steps if delay_steps is not None else 0
     if delay_steps is None and strategy_flags.zpetc:
-        from .design_report import servo_design_for_axis
+        from axis_servo.build import design_for_axis
 
-        delay = servo_design_for_axis(config, axes[0]).zpetc.preview_steps
+        delay = design_for_axis(config, axes[0]).zpetc.preview_steps
     params["monitor"] = {
         "ros__parameters": {
             "path": path,

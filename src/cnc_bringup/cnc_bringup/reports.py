@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import MachineConfig
+from cnc_core.config import MachineConfig
+
 from .engine import Engine, RunResult
 from .table2 import TABLE2
 

@@ -58,12 +58,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
 from cnc_interpolator.gcode import GCodeError, load_gcode
 from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
-from cnc_interpolator.polled_spin import spin_polled
 from cnc_interpolator.toolpath import paper_circle, paper_diamond
-from drive_plant_sim.lockstep import stamp_to_tick, tick_to_stamp
-from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_clock
+from cnc_ros.polled_spin import spin_polled
+from cnc_ros.wire import JointStateEncoder, WireFormatError, decode_clock
 
 #: Default ``lookahead_ticks`` and ``hold_lookahead_ticks`` (machine.yaml does not set them).
 DEFAULT_LOOKAHEAD_TICKS = 10000
@@ -252,7 +252,7 @@ class InterpolatorNode(Node):
             ),
         )
         self.sample_period_s = float(self.get_parameter("sample_period_s").value)
-        self._period_ns = round(self.sample_period_s * 1e9)
+        self._period_ns = period_ns(self.sample_period_s)
         self.lookahead_ticks = int(self.get_parameter("lookahead_ticks").value)
         self.hold_lookahead_ticks = min(
             int(self.get_parameter("hold_lookahead_ticks").value), self.lookahead_ticks

@@ -21,6 +21,7 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from cnc_core.timebase import period_ns, stamp_to_tick
 from cnc_interpolator.toolpath import Toolpath
 from contour_monitor.contour import ContourErrorEstimator
 from contour_monitor.metrics import error_report
@@ -74,9 +75,8 @@ class Recording:
     message_counts: dict[str, int] = field(default_factory=dict)
 
 
-def _tick(stamp, period_ns: int) -> int:
-    ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-    return (ns + period_ns // 2) // period_ns
+def _tick(stamp, period: int) -> int:
+    return stamp_to_tick(stamp.sec, stamp.nanosec, period)
 
 
 def _put(target: np.ndarray, k: int, values) -> None:
@@ -103,11 +103,11 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
         except ValueError:
             info = None
     Ts = sample_period_s or (info or {}).get("sample_period_s") or 0.001
-    period_ns = round(Ts * 1e9)
+    period = period_ns(Ts)
     fb_msgs = by_topic.get("/drive/feedback", [])
     axes: tuple[str, ...] = tuple(fb_msgs[0][1].name) if fb_msgs and fb_msgs[0][1].name else PATH_AXES
     source = fb_msgs or by_topic.get("/cnc/reference", [])
-    last = max((_tick(m.header.stamp, period_ns) for _, m in source), default=-1)
+    last = max((_tick(m.header.stamp, period) for _, m in source), default=-1)
     n = last + 1
     na = len(axes)
 
@@ -130,47 +130,44 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
         contour_error_mm=empty(2),
         tracking_error_mm=empty(2),
         clock_ticks=np.array(
-            [
-                (m.clock.sec * 1_000_000_000 + m.clock.nanosec + period_ns // 2) // period_ns
-                for _, m in by_topic.get("/clock", [])
-            ],
+            [stamp_to_tick(m.clock.sec, m.clock.nanosec, period) for _, m in by_topic.get("/clock", [])],
             dtype=np.int64,
         ),
         program_info=info,
         message_counts={t: len(v) for t, v in by_topic.items()},
     )
     for _, m in by_topic.get("/cnc/reference", []):
-        k = _tick(m.header.stamp, period_ns)
+        k = _tick(m.header.stamp, period)
         _put(rec.reference_mm, k, [v * 1e3 for v in m.position])
         _put(rec.reference_velocity_mm_s, k, [v * 1e3 for v in m.velocity])
     for _, m in fb_msgs:
-        k = _tick(m.header.stamp, period_ns)
+        k = _tick(m.header.stamp, period)
         _put(rec.feedback_position_mm, k, [v * 1e3 for v in m.position])
         _put(rec.feedback_velocity_rad_s, k, m.velocity)
     for _, m in by_topic.get("/drive/true_state", []):
-        k = _tick(m.header.stamp, period_ns)
+        k = _tick(m.header.stamp, period)
         _put(rec.true_position_mm, k, [v * 1e3 for v in m.position])
         _put(rec.true_velocity_rad_s, k, m.velocity)
         _put(rec.disturbance_torque_nm, k, m.effort)
     for i, a in enumerate(axes):
         for _, m in by_topic.get(f"/axis_{a}/command", []):
-            k = _tick(m.header.stamp, period_ns)
+            k = _tick(m.header.stamp, period)
             if 0 <= k < n and m.effort:
                 rec.command_v[k, i] = float(m.effort[0])
         for _, m in by_topic.get(f"/axis_{a}/estimate", []):
-            k = _tick(m.header.stamp, period_ns)
+            k = _tick(m.header.stamp, period)
             if 0 <= k < n and m.position and m.velocity and m.effort:
                 rec.estimate[k, i] = (m.position[0] * 1e3, m.velocity[0], m.effort[0])
     for _, m in by_topic.get("/monitor/contour_error", []):
-        k = _tick(m.header.stamp, period_ns)
+        k = _tick(m.header.stamp, period)
         _put(rec.contour_error_mm, k, (m.vector.x * 1e3, m.vector.y * 1e3))
     for _, m in by_topic.get("/monitor/tracking_error", []):
-        k = _tick(m.header.stamp, period_ns)
+        k = _tick(m.header.stamp, period)
         _put(rec.tracking_error_mm, k, [v * 1e3 for v in m.position])
     for _, m in by_topic.get("/monitor/statistics", []):
         rec.statistics.append(
             {
-                "tick": _tick(m.header.stamp, period_ns),
+                "tick": _tick(m.header.stamp, period),
                 "status": {s.name: {kv.key: kv.value for kv in s.values} for s in m.status},
             }
         )

@@ -56,20 +56,20 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
 from cnc_interpolator.gcode import load_gcode
-from cnc_interpolator.polled_spin import spin_polled
 from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
-from contour_monitor.contour import ContourErrorEstimator
-from contour_monitor.metrics import max_rms_um
-from contour_monitor.statistics import RunningStatistics
-from contour_monitor.tracking import TrackingErrorEstimator
-from drive_plant_sim.lockstep import stamp_to_tick, tick_to_stamp
-from drive_plant_sim.wire import (
+from cnc_ros.polled_spin import spin_polled
+from cnc_ros.wire import (
     JointStateEncoder,
     WireFormatError,
     decode_joint_state,
     encode_vector3_stamped,
 )
+from contour_monitor.contour import ContourErrorEstimator
+from contour_monitor.metrics import max_rms_um
+from contour_monitor.statistics import RunningStatistics
+from contour_monitor.tracking import TrackingErrorEstimator
 
 #: How often the monitor wakes to process what arrived (s).
 POLL_PERIOD_S = 0.01
@@ -185,7 +185,7 @@ class MonitorNode(Node):
         self._stats_pub = self.create_publisher(DiagnosticArray, "/monitor/statistics", _qos(10000))
         self._tracking_encoder = JointStateEncoder(AXES, len(AXES), 0, 0)
         self.create_subscription(String, "/cnc/program_info", self._on_program_info, _qos(1, True))
-        # The per-tick topics as serialized messages (drive_plant_sim.wire): rclpy's conversion to
+        # The per-tick topics as serialized messages (cnc_ros.wire): rclpy's conversion to
         # message objects would cost more than the contour error.
         self.create_subscription(
             JointState, "/cnc/reference", self._on_reference, _qos(30000, True), raw=True
@@ -196,7 +196,7 @@ class MonitorNode(Node):
     # -- set-up ---------------------------------------------------------------------------------------
     def _set_period(self, sample_period_s: float) -> None:
         self.sample_period_s = sample_period_s
-        self._period_ns = round(sample_period_s * 1e9)
+        self._period_ns = period_ns(sample_period_s)
 
     def _set_toolpath(self, toolpath: Toolpath) -> None:
         self.toolpath = toolpath

@@ -69,7 +69,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
-from cnc_interpolator.polled_spin import spin_polled
+from cnc_core.timebase import period_ns
+from cnc_ros.polled_spin import spin_polled
 from contour_monitor.mcap_writer import Ros2McapWriter, qos_profiles_yaml
 
 #: How often the recorder wakes to take what arrived (s).
@@ -416,9 +417,9 @@ class RecorderNode(Node):
             raise ValueError(f"format must be 'file' or 'bag_directory', got {fmt!r}")
         self.output = Path(output)
         self._depth = int(self.get_parameter("queue_depth").value)
-        period_ns = round(float(self.get_parameter("sample_period_s").value) * 1e9)
-        self._window_ns = int(self.get_parameter("reorder_window_ticks").value) * period_ns
-        self._flush_every = max(period_ns, 1) * 100  # check the reorder buffer every 100 ticks
+        period = period_ns(float(self.get_parameter("sample_period_s").value))
+        self._window_ns = int(self.get_parameter("reorder_window_ticks").value) * period
+        self._flush_every = period * 100  # check the reorder buffer every 100 ticks
         self._next_flush_ns = 0
         self.latest_clock_ns = 0
         self._heap: list = []

@@ -7,12 +7,13 @@ import json
 import numpy as np
 import pytest
 
+from cnc_interpolator.build import interpolator_settings
 from cnc_interpolator.interpolator import Interpolator
 from contour_monitor.analysis import metrics_from_arrays, read_recording, recording_metrics
 from contour_monitor.mcap_writer import Ros2McapWriter
 
 engine_mod = pytest.importorskip("cnc_bringup.engine")
-config_mod = pytest.importorskip("cnc_bringup.config")
+config_mod = pytest.importorskip("cnc_core.config")
 rclpy_serialization = pytest.importorskip("rclpy.serialization")
 
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -54,7 +55,7 @@ def _write(path, config, result) -> None:
     rec = result.record
     canon = CdrCanonicalizer(JointState)
     serialize = rclpy_serialization.serialize_message
-    interp = Interpolator(result.toolpath, None, config.interpolator_settings())
+    interp = Interpolator(result.toolpath, None, interpolator_settings(config))
     ref_m = (interp.position_mm * 1e-3).tolist()
     with Ros2McapWriter(path, compression=None) as w:
         for topic in ("/cnc/reference", "/drive/feedback", "/drive/true_state", "/axis_x/command"):

@@ -57,9 +57,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from cnc_core.dac import dac_step_v, quantise_dac
+from cnc_core.friction import FrictionParameters
 from drive_plant_sim.cutting import CuttingForceModel
-from drive_plant_sim.dac import dac_step_v, quantise_dac
-from drive_plant_sim.friction import FrictionParameters
 
 __all__ = ["AxisDrive", "DriveParameters", "DrivePlant", "zoh_coefficients"]
 

@@ -7,7 +7,7 @@ ticks one more ``/clock`` = ticks·Ts is published and the node idles until shut
 
 The node class works under any rclpy executor (``rclpy.spin(node)``): the tick is driven by the command
 callbacks, a 10 ms timer starts it once the peers are matched, a watchdog timer enforces
-``peer_timeout_s``. :func:`main` instead runs the fast loop of :mod:`drive_plant_sim.lockstep` (the same
+``peer_timeout_s``. :func:`main` instead runs the fast loop of :mod:`cnc_ros.lockstep` (the same
 callbacks, dispatched from one reused wait set). ``clock_mode: wall`` ticks on a wall timer instead and
 reports the tick-period percentiles and deadline misses (log + ``/diagnostics``).
 
@@ -32,17 +32,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from cnc_core.friction import FrictionParameters
+from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
+from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet, exit_if_teardown_hangs
+from cnc_ros.wire import JointStateEncoder, WireFormatError, decode_joint_state, encode_clock
 from drive_plant_sim.cutting import CuttingForceModel, CuttingParameters, immersion_angles_rad
 from drive_plant_sim.drive import DriveParameters, DrivePlant
-from drive_plant_sim.friction import FrictionParameters
-from drive_plant_sim.lockstep import (
-    LockstepShutdown,
-    LockstepWaitSet,
-    exit_if_teardown_hangs,
-    stamp_to_tick,
-    tick_to_stamp,
-)
-from drive_plant_sim.wire import JointStateEncoder, WireFormatError, decode_joint_state, encode_clock
 
 __all__ = [
     "AXIS_DEFAULTS",
@@ -295,14 +290,14 @@ class PlantNode(Node):
         )
         self.plant.set_positions_mm({a: initial[a] * 1e3 for a in self.axes})
         self._drives = [self.plant[a] for a in self.axes]
-        self.period_ns = round(self.sample_period_s * 1e9)
+        self.period_ns = period_ns(self.sample_period_s)
 
         self.clock_pub = self.create_publisher(Clock, "/clock", LOCKSTEP_QOS)
         self.feedback_pub = self.create_publisher(JointState, "/drive/feedback", LOCKSTEP_QOS)
         self.true_pub = self.create_publisher(JointState, "/drive/true_state", RECORD_QOS)
         # Latched: a reader that matches late (a runner, `ros2 topic echo`) still gets the final status.
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        # Serialized messages both ways (drive_plant_sim.wire): the per-tick conversions of rclpy's
+        # Serialized messages both ways (cnc_ros.wire): the per-tick conversions of rclpy's
         # message classes cost more than the plant's step.
         self.command_subs = [
             self.create_subscription(

@@ -6,8 +6,8 @@ import dataclasses
 
 import pytest
 
+from cnc_core.friction import FrictionParameters
 from drive_plant_sim.drive import DriveParameters
-from drive_plant_sim.friction import FrictionParameters
 
 # Eq. 32 parameters as printed in Section 4.
 FRICTION_X = FrictionParameters(3.647, -2.702, 2.0, -2.0, 2.205, -1.656, 2.0, -2.0)

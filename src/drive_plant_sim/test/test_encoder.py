@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from cnc_core.encoder import encoder_count, encoder_position_mm
 from drive_plant_sim.drive import AxisDrive
-from drive_plant_sim.encoder import encoder_count, encoder_position_mm
 
 
 def test_one_revolution_is_4096_counts(x_axis):

@@ -2,8 +2,8 @@
 
 import numpy as np
 
+from cnc_core.friction import FrictionParameters
 from drive_plant_sim.drive import AxisDrive, DriveParameters
-from drive_plant_sim.friction import FrictionParameters
 
 X = DriveParameters(
     amplifier_gain_a_per_v=6.4898,

@@ -22,9 +22,9 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from cnc_ros.harness import node_processes, spin_until  # noqa: E402
 from drive_plant_sim.drive import DrivePlant  # noqa: E402
 from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS  # noqa: E402
-from drive_plant_sim.testing import node_processes, spin_until  # noqa: E402
 
 from .conftest import X_AXIS, Y_AXIS  # noqa: E402
 

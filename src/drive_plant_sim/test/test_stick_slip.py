@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
+from cnc_core.friction import FrictionParameters
 from drive_plant_sim.drive import AxisDrive
-from drive_plant_sim.friction import FrictionParameters
 
 KAKT_X = 6.4898 * 0.4769  # N·m per V
 

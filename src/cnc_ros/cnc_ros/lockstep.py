@@ -40,23 +40,11 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 
-__all__ = ["LockstepShutdown", "LockstepWaitSet", "exit_if_teardown_hangs", "stamp_to_tick", "tick_to_stamp"]
+__all__ = ["LockstepShutdown", "LockstepWaitSet", "exit_if_teardown_hangs"]
 
 
 class LockstepShutdown(Exception):  # noqa: N818 - not an error: a request to stop
     """The context was shut down (Ctrl-C, SIGTERM, ``rclpy.shutdown``) while waiting."""
-
-
-def tick_to_stamp(tick: int, period_ns: int) -> tuple[int, int]:
-    """``(sec, nanosec)`` of tick k for a period of ``period_ns`` nanoseconds (exact integer arithmetic)."""
-    ns = tick * period_ns
-    return ns // 1_000_000_000, ns % 1_000_000_000
-
-
-def stamp_to_tick(sec: int, nanosec: int, period_ns: int) -> int:
-    """The tick a header stamp belongs to (nearest multiple of the period)."""
-    ns = sec * 1_000_000_000 + nanosec
-    return (ns + period_ns // 2) // period_ns
 
 
 class LockstepWaitSet:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from drive_plant_sim.dac import dac_step_v, quantise_dac
+from cnc_core.dac import dac_step_v, quantise_dac
 
 Q = 20.0 / 65536.0  # 0.30518 mV
 

@@ -3,27 +3,22 @@
 The schema below is the single description of every key: its type, unit, allowed range and meaning.
 Loading rejects wrong types, missing and unknown keys, and values outside physical range with a
 :class:`ConfigError` that names the file, the line, the key and the allowed range. Nothing here imports
-rclpy; the nodes build their parameter descriptors from the same schema.
+rclpy and no domain package: each core's builder (``axis_servo.build``, ``drive_plant_sim.build``,
+``cnc_interpolator.build``) turns a :class:`MachineConfig` into its settings.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from axis_servo.axis_model import AxisModelParameters
-from axis_servo.controller import ControlStrategy, FrictionFeedforward
-from axis_servo.design import ServoDesignSettings
-from cnc_interpolator.interpolator import InterpolatorSettings
-from drive_plant_sim.cutting import CuttingParameters, immersion_angles_rad
-from drive_plant_sim.drive import DriveParameters
-from drive_plant_sim.friction import FrictionParameters
+from cnc_core.strategy import ControlStrategy
 
 
 class ConfigError(ValueError):
@@ -37,20 +32,34 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Field:
-    """One scalar configuration key."""
+    """One key of the configuration or one node parameter: its type, range, meaning and default.
 
-    kind: type  # float, int or bool
+    ``kind`` is ``bool``, ``int``, ``float``, ``str`` or ``list`` (a list of ``item``). The unit is in the
+    key's name and in ``description``. ``default`` is None for a machine key (its default is its value
+    in the shipped machine.yaml) and for a node parameter that must be given. ``choices`` restricts a
+    string. ``dynamic_in`` names the nodes in which the parameter may change at run time; everywhere
+    else it is read-only.
+    """
+
+    kind: type
     description: str
     low: float | None = None
     high: float | None = None
     low_inclusive: bool = True
     high_inclusive: bool = True
+    default: Any = None
+    choices: tuple[str, ...] = ()
+    item: type | None = None
+    dynamic_in: tuple[str, ...] = ()
+    allow_empty: bool = False
 
     def range_text(self) -> str:
         if self.kind is bool:
             return "true or false"
         if self.kind is str:
-            return "a string"
+            return "one of " + ", ".join(self.choices) if self.choices else "a string"
+        if self.kind is list:
+            return f"a list of {self.item.__name__ if self.item else 'values'}"
         lo = "(-inf" if self.low is None else ("[" if self.low_inclusive else "(") + _fmt(self.low)
         hi = "+inf)" if self.high is None else _fmt(self.high) + ("]" if self.high_inclusive else ")")
         return f"{self.kind.__name__} in {lo}, {hi}"
@@ -60,7 +69,20 @@ class Field:
         if self.kind is bool:
             return None if isinstance(value, bool) else f"expected true or false, got {_show(value)}"
         if self.kind is str:
-            return None if isinstance(value, str) and value else f"expected a string, got {_show(value)}"
+            if not isinstance(value, str) or not (value or self.allow_empty):
+                return f"expected {self.range_text()}, got {_show(value)}"
+            if self.choices and value not in self.choices:
+                return f"{value!r} is not allowed (allowed: {self.range_text()})"
+            return None
+        if self.kind is list:
+            if not isinstance(value, list | tuple):
+                return f"expected {self.range_text()}, got {_show(value)}"
+            item = Field(self.item, self.description, self.low, self.high) if self.item else None
+            for v in value:
+                problem = item.check(v) if item else None
+                if problem:
+                    return f"item {_show(v)}: {problem}"
+            return None
         if isinstance(value, bool) or not isinstance(value, int | float):
             return f"expected {self.kind.__name__}, got {_show(value)} (allowed: {self.range_text()})"
         if self.kind is int and not isinstance(value, int):
@@ -128,7 +150,7 @@ AXIS_SCHEMA: dict[str, Field | dict] = {
     ),
     "friction": FRICTION_SCHEMA,
     "friction_compensation_alpha": Field(
-        float, "α of Eq. 33, share of the friction model fed forward", 0.0, 2.0
+        float, "α of Eq. 33, share of the friction model fed forward", 0.0, 2.0, dynamic_in=("servo",)
     ),
 }
 
@@ -147,9 +169,11 @@ CONTROLLER_SCHEMA: dict[str, Field | dict] = {
         float, "ζc, closed-loop damping", 0.0, 1.0, low_inclusive=False, high_inclusive=False
     ),
     "kalman": KALMAN_SCHEMA,
-    "disturbance_cancellation": Field(bool, "DC: feed the disturbance estimate back (Eq. 6)"),
-    "zpetc": Field(bool, "cascade the ZPETC in the reference channel (Eq. 29)"),
-    "friction_feedforward": Field(bool, "FFRIC: friction feedforward (Eq. 33)"),
+    "disturbance_cancellation": Field(
+        bool, "DC: feed the disturbance estimate back (Eq. 6)", dynamic_in=("servo",)
+    ),
+    "zpetc": Field(bool, "cascade the ZPETC in the reference channel (Eq. 29)", dynamic_in=("servo",)),
+    "friction_feedforward": Field(bool, "FFRIC: friction feedforward (Eq. 33)", dynamic_in=("servo",)),
     "friction_deadband_rad_s": Field(
         float, "Ωr, reference-velocity deadband of Eq. 33 (rad/s)", low=0.0, high=1e3
     ),
@@ -235,21 +259,6 @@ class MachineConfig:
     def simulation(self) -> dict[str, Any]:
         return self.raw["simulation"]
 
-    def drive_parameters(self, name: str) -> DriveParameters:
-        """The plant's (true) parameters of axis ``name``."""
-        return DriveParameters.from_mapping(self.axis(name))
-
-    def friction_feedforward(self, name: str) -> FrictionFeedforward:
-        """Eq. 33 for axis ``name``: its friction model, α and the deadband Ωr."""
-        a = self.axis(name)
-        return FrictionFeedforward(
-            friction=FrictionParameters.from_mapping(a["friction"]),
-            alpha=float(a["friction_compensation_alpha"]),
-            deadband_rad_s=float(self.controller["friction_deadband_rad_s"]),
-            volts_to_torque_nm_per_v=float(a["amplifier_gain_a_per_v"])
-            * float(a["torque_constant_nm_per_a"]),
-        )
-
     def default_strategy(self) -> ControlStrategy:
         """The strategy the controller switches of the file select."""
         c = self.controller
@@ -259,59 +268,126 @@ class MachineConfig:
             friction_feedforward=bool(c["friction_feedforward"]),
         )
 
-    def cutting_parameters(self) -> CuttingParameters:
-        """The Section 5.2 milling process, with the immersion turned into entry and exit angles."""
-        c = self.raw["cutting"]
-        diameter = float(c["cutter_diameter_mm"])
-        entry, exit_ = immersion_angles_rad(c["radial_immersion"] * diameter, diameter, down_milling=True)
-        return CuttingParameters(
-            tangential_cutting_coefficient_n_mm2=c["tangential_cutting_coefficient_n_mm2"],
-            radial_cutting_coefficient_n_mm2=c["radial_cutting_coefficient_n_mm2"],
-            tangential_edge_coefficient_n_mm=c["tangential_edge_coefficient_n_mm"],
-            radial_edge_coefficient_n_mm=c["radial_edge_coefficient_n_mm"],
-            axial_depth_mm=c["axial_depth_mm"],
-            cutter_diameter_mm=c["cutter_diameter_mm"],
-            flutes=c["flutes"],
-            spindle_speed_rpm=c["spindle_speed_rpm"],
-            start_angle_rad=entry,
-            exit_angle_rad=exit_,
-        )
 
-    def interpolator_settings(self) -> InterpolatorSettings:
-        t, s = self.trajectory, self.simulation
-        return InterpolatorSettings(
-            sample_period_s=self.sample_period_s,
-            feed_mm_s=t["feed_mm_s"],
-            acceleration_mm_s2=t["acceleration_mm_s2"],
-            jerk_mm_s3=t["jerk_mm_s3"],
-            corner_stop_angle_deg=t["corner_stop_angle_deg"],
-            dwell_before_s=s["dwell_before_s"],
-            dwell_after_s=s["dwell_after_s"],
-        )
+#: The parameter that lists the configured axes (``axes`` itself is the mapping of their parameters).
+AXIS_NAMES_KEY = "axis_names"
 
-    def axis_model_parameters(self, name: str) -> AxisModelParameters:
-        """The controller's model of axis ``name`` (Eq. 2 inputs)."""
-        a = self.axis(name)
-        return AxisModelParameters(
-            amplifier_gain_a_per_v=float(a["amplifier_gain_a_per_v"]),
-            torque_constant_nm_per_a=float(a["torque_constant_nm_per_a"]),
-            inertia_kg_m2=float(a["inertia_kg_m2"]),
-            viscous_friction_nm_s_per_rad=float(a["viscous_friction_nm_s_per_rad"]),
-            screw_pitch_mm=float(a["screw_pitch_mm"]),
-        )
 
-    def servo_design_settings(self) -> ServoDesignSettings:
-        c, k = self.controller, self.controller["kalman"]
-        return ServoDesignSettings(
-            sample_period_s=self.sample_period_s,
-            bandwidth_hz=float(c["bandwidth_hz"]),
-            damping_ratio=float(c["damping_ratio"]),
-            dac_noise_variance_v2=float(k["dac_noise_variance_v2"]),
-            disturbance_variance_v2=float(k["disturbance_variance_v2"]),
-            encoder_noise_variance_mm2=float(k["encoder_noise_variance_mm2"]),
-            tachometer_noise_variance_rad2_s2=float(k["tachometer_noise_variance_rad2_s2"]),
-            zpetc_zero_damping_threshold=float(c["zpetc_zero_damping_threshold"]),
-        )
+def _flat_fields(schema: Mapping[str, Any], prefix: str) -> dict[str, Field]:
+    out: dict[str, Field] = {}
+    for key, spec in schema.items():
+        if isinstance(spec, dict):
+            out.update(_flat_fields(spec, f"{prefix}{key}."))
+        elif isinstance(spec, Field):
+            out[f"{prefix}{key}"] = spec
+    return out
+
+
+def machine_fields(axis_names: Sequence[str]) -> dict[str, Field]:
+    """Every configuration key of a machine with these axes, by dotted name, with its :class:`Field`.
+
+    The axes appear as ``axis_names`` (the list) and ``axes.<a>.<key>`` for each axis ``a``.
+    """
+    fields = {
+        AXIS_NAMES_KEY: Field(list, "the configured axes, in stepping order (x, y, z, ...)", item=str),
+    }
+    for key, spec in TOP_SCHEMA.items():
+        if spec == "axes":
+            for a in axis_names:
+                fields.update(_flat_fields(AXIS_SCHEMA, f"axes.{a}."))
+        elif isinstance(spec, dict):
+            fields.update(_flat_fields(spec, f"{key}."))
+        else:
+            fields[key] = spec
+    return fields
+
+
+def flatten(config: MachineConfig) -> dict[str, Any]:
+    """The configuration as dotted keys (the names the nodes' ROS parameters carry)."""
+
+    def walk(mapping: Mapping[str, Any], prefix: str) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, value in mapping.items():
+            if isinstance(value, dict):
+                out.update(walk(value, f"{prefix}{key}."))
+            else:
+                out[f"{prefix}{key}"] = value
+        return out
+
+    return {AXIS_NAMES_KEY: list(config.axis_names), **walk(config.raw, "")}
+
+
+def config_from_flat(values: Mapping[str, Any], name: str) -> MachineConfig:
+    """Validate dotted keys (as :func:`flatten` gives them) exactly as a file is validated.
+
+    ``name`` says where the values come from in error messages (e.g. ``parameters of /plant``).
+    """
+    axes = list(values.get(AXIS_NAMES_KEY, ()))
+    raw: dict[str, Any] = {"axes": {a: {} for a in axes}} if axes else {}
+    for key, value in values.items():
+        if key == AXIS_NAMES_KEY:
+            continue
+        *parents, leaf = key.split(".")
+        node = raw
+        for part in parents:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(name, None, key, "is both a value and a group of keys")
+        node[leaf] = value
+    return validate_raw(raw, name)
+
+
+def validate_raw(raw: Mapping[str, Any], name: str) -> MachineConfig:
+    """Validate nested values that did not come from a file (parameters, ``--set``); no line numbers."""
+    text = yaml.safe_dump(_plain(raw), sort_keys=False, allow_unicode=True)
+    try:
+        return parse_config(text, name)
+    except ConfigError as exc:
+        raise ConfigError(name, None, exc.key, exc.message) from None
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``key=value`` of ``--set``: the dotted key and the value read as a YAML scalar."""
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError("--set", None, "", f"{text!r} is not key=value (e.g. controller.bandwidth_hz=40)")
+    try:
+        parsed = yaml.load(value.strip(), Loader=_Loader) if value.strip() else None
+    except yaml.YAMLError:
+        parsed = value.strip()
+    if isinstance(parsed, dict | list):
+        raise ConfigError("--set", None, key, f"expected a single value, got {value.strip()!r}")
+    return key, parsed
+
+
+def apply_overrides(config: MachineConfig, overrides: Sequence[str]) -> MachineConfig:
+    """``config`` with each ``key=value`` of ``--set`` applied, checked by the schema as a file is."""
+    if not overrides:
+        return config
+    values = flatten(config)
+    fields = machine_fields(config.axis_names)
+    for text in overrides:
+        key, value = parse_override(text)
+        if key not in fields:
+            close = [k for k in fields if k.rsplit(".", 1)[-1] == key.rsplit(".", 1)[-1]]
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise ConfigError("--set", None, key, f"unknown key{hint}")
+        if key == AXIS_NAMES_KEY:
+            raise ConfigError("--set", None, key, "axes are configured in the file, not with --set")
+        problem = fields[key].check(value)
+        if problem:
+            raise ConfigError("--set", None, key, problem)
+        values[key] = value
+    return config_from_flat(values, f"{config.path} with --set")
 
 
 class _Loader(yaml.SafeLoader):
@@ -327,7 +403,7 @@ _Loader.add_implicit_resolver(
 
 def default_config_path() -> Path:
     """The shipped configuration: the source tree's copy, else the installed share directory."""
-    source = Path(__file__).resolve().parents[1] / "config" / "machine.yaml"
+    source = Path(__file__).resolve().parents[2] / "cnc_bringup" / "config" / "machine.yaml"
     if source.is_file():
         return source
     from ament_index_python.packages import get_package_share_directory

@@ -1,4 +1,4 @@
-"""drive_plant_sim.wire against rclpy's own serializer (an independent implementation of CDR)."""
+"""cnc_ros.wire against rclpy's own serializer (an independent implementation of CDR)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from geometry_msgs.msg import Vector3Stamped  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from drive_plant_sim import wire  # noqa: E402
+from cnc_ros import wire  # noqa: E402
 
 deserialize_message = rclpy_serialization.deserialize_message
 serialize_message = rclpy_serialization.serialize_message

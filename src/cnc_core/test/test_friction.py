@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from drive_plant_sim.friction import FrictionParameters, branch_friction_nm, friction_torque_nm
+from cnc_core.friction import FrictionParameters, branch_friction_nm, friction_torque_nm
 
 # Eq. 32 parameters as printed in Section 4.
 FRICTION_X = FrictionParameters(3.647, -2.702, 2.0, -2.0, 2.205, -1.656, 2.0, -2.0)

@@ -1,4 +1,4 @@
-"""cnc_interpolator.polled_spin: every message reaches its callback once, in order; timers and services
+"""cnc_ros.polled_spin: every message reaches its callback once, in order; timers and services
 still run, at the executor cadence; the loop ends on stop() and on shutdown."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Int64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from cnc_interpolator.polled_spin import spin_polled, take_all  # noqa: E402
+from cnc_ros.polled_spin import spin_polled, take_all  # noqa: E402
 
 DOMAIN_ID = 64  # this package's node tests use 60-79
 

@@ -52,7 +52,7 @@ def spin_polled(
     services): a service answers within about ``executor_period_s``.
     """
     context = node.context
-    # As drive_plant_sim.lockstep: what exists now lives for the whole run; keep the collector off it.
+    # As cnc_ros.lockstep: what exists now lives for the whole run; keep the collector off it.
     gc.collect()
     gc.freeze()
     next_wake = next_executor = time.monotonic()

@@ -15,12 +15,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Int64  # noqa: E402
 
-from drive_plant_sim.lockstep import (  # noqa: E402
-    LockstepShutdown,
-    LockstepWaitSet,
-    stamp_to_tick,
-    tick_to_stamp,
-)
+from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet  # noqa: E402
 
 DOMAIN = 40
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -45,14 +40,6 @@ def _pair(context):
     got: list[int] = []
     sub = b.create_subscription(Int64, "/lockstep_test", lambda m: got.append(m.data), QOS)
     return a, b, pub, sub, got
-
-
-def test_stamp_conversion_is_exact():
-    assert tick_to_stamp(0, 1_000_000) == (0, 0)
-    assert tick_to_stamp(1234, 1_000_000) == (1, 234_000_000)
-    for k in (0, 1, 999, 1000, 123456789):
-        assert stamp_to_tick(*tick_to_stamp(k, 1_000_000), 1_000_000) == k
-        assert stamp_to_tick(*tick_to_stamp(k, 250_000), 250_000) == k
 
 
 def test_messages_are_taken_in_order_by_the_subscription_callback(context):
@@ -140,7 +127,7 @@ def test_a_hanging_teardown_ends_the_process_with_its_code(tmp_path):
 
     script = (
         "import time\n"
-        "from drive_plant_sim.lockstep import exit_if_teardown_hangs\n"
+        "from cnc_ros.lockstep import exit_if_teardown_hangs\n"
         "exit_if_teardown_hangs('node', 3, timeout_s=0.2)\n"
         "time.sleep(30)  # a teardown that never returns\n"
     )

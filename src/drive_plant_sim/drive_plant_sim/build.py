@@ -1,0 +1,47 @@
+"""The plant's settings from a machine configuration: the one builder the engine and the plant node use."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from cnc_core.config import MachineConfig
+from drive_plant_sim.cutting import CuttingForceModel, CuttingParameters, immersion_angles_rad
+from drive_plant_sim.drive import DriveParameters, DrivePlant
+
+__all__ = ["cutting_parameters", "drive_parameters", "drive_plant"]
+
+
+def drive_parameters(config: MachineConfig, axis: str) -> DriveParameters:
+    """The plant's (true) parameters of ``axis``."""
+    return DriveParameters.from_mapping(config.axis(axis))
+
+
+def cutting_parameters(config: MachineConfig) -> CuttingParameters:
+    """The Section 5.2 milling process, with the immersion turned into entry and exit angles."""
+    c = config.raw["cutting"]
+    diameter = float(c["cutter_diameter_mm"])
+    entry, exit_ = immersion_angles_rad(c["radial_immersion"] * diameter, diameter, down_milling=True)
+    return CuttingParameters(
+        tangential_cutting_coefficient_n_mm2=c["tangential_cutting_coefficient_n_mm2"],
+        radial_cutting_coefficient_n_mm2=c["radial_cutting_coefficient_n_mm2"],
+        tangential_edge_coefficient_n_mm=c["tangential_edge_coefficient_n_mm"],
+        radial_edge_coefficient_n_mm=c["radial_edge_coefficient_n_mm"],
+        axial_depth_mm=c["axial_depth_mm"],
+        cutter_diameter_mm=c["cutter_diameter_mm"],
+        flutes=c["flutes"],
+        spindle_speed_rpm=c["spindle_speed_rpm"],
+        start_angle_rad=entry,
+        exit_angle_rad=exit_,
+    )
+
+
+def drive_plant(config: MachineConfig, axes: Sequence[str], seed: int, cutting: bool) -> DrivePlant:
+    """Every axis of ``axes`` with its true parameters; the milling load of Section 5.2 when ``cutting``."""
+    return DrivePlant(
+        {a: drive_parameters(config, a) for a in axes},
+        config.sample_period_s,
+        seed,
+        substeps=config.simulation["plant_substeps"],
+        cutting=CuttingForceModel(cutting_parameters(config)) if cutting else None,
+        cutting_axes=tuple(axes),
+    )
