@@ -99,7 +99,7 @@ class Field:
 
 
 def _fmt(x: float) -> str:
-    return f"{x:g}"
+    return str(x) if isinstance(x, int) else f"{x:g}"
 
 
 def _show(value: Any) -> str:

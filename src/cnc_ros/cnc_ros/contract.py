@@ -1,0 +1,184 @@
+"""The topic contract of the node graph: every topic's name, type, publisher QoS and cadence, once.
+
+docs/node_graph.md describes this table; the nodes create their publishers and subscriptions from it,
+the recorder writes its publisher QoS into a recording's metadata, and the graph runner derives the
+message counts it expects from ``per_tick``.
+
+Every topic is reliable: the lockstep cannot lose a tick. Publishers keep 10 000 samples, so that a
+background reader (monitor, recorder) that falls behind loses nothing while it is less than 10 s behind
+at 1 kHz; those readers keep up to 30 000. ``/cnc/reference`` is transient local, so that a servo that
+matches late still receives every reference published before, and holds twice the interpolator's
+largest lookahead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = [
+    "BACKGROUND_READER_DEPTH",
+    "CONTRACT",
+    "MAX_LOOKAHEAD_TICKS",
+    "TopicSpec",
+    "axis_topic",
+    "contract_topics",
+    "reader_qos",
+    "topic",
+]
+
+#: The interpolator's largest lookahead (ticks): the reference publisher keeps twice as many samples.
+MAX_LOOKAHEAD_TICKS = 10_000
+#: History depth of the per-tick publishers (10 s at 1 kHz).
+PUBLISHER_DEPTH = 10_000
+#: History depth of the readers off the critical path (monitor, recorder).
+BACKGROUND_READER_DEPTH = 30_000
+
+
+def _qos(depth: int, transient_local: bool = False) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE,
+    )
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of the contract. ``name`` holds ``{axis}`` for the per-axis topics."""
+
+    name: str
+    type_name: str  #: ``package/msg/Type``
+    qos: QoSProfile  #: what its publisher offers
+    per_tick: bool  #: exactly one message per tick of the run
+    recorded: bool = True
+    description: str = ""
+
+    def for_axis(self, axis: str) -> str:
+        return self.name.format(axis=axis)
+
+
+_JS = "sensor_msgs/msg/JointState"
+
+#: The contract, in publication order within a tick.
+CONTRACT: tuple[TopicSpec, ...] = (
+    TopicSpec(
+        "/drive/feedback",
+        _JS,
+        _qos(PUBLISHER_DEPTH),
+        True,
+        description="encoder position [m], tachometer velocity [rad/s]",
+    ),
+    TopicSpec(
+        "/clock",
+        "rosgraph_msgs/msg/Clock",
+        _qos(PUBLISHER_DEPTH),
+        True,
+        description="simulated time, one tick per servo period; one more at the end",
+    ),
+    TopicSpec(
+        "/drive/true_state",
+        _JS,
+        _qos(PUBLISHER_DEPTH),
+        True,
+        description="true position [m], velocity [rad/s], disturbance torque [N·m]",
+    ),
+    TopicSpec(
+        "/axis_{axis}/command",
+        _JS,
+        _qos(PUBLISHER_DEPTH),
+        True,
+        description="amplifier command [V] after DAC quantisation and saturation",
+    ),
+    TopicSpec(
+        "/axis_{axis}/estimate",
+        _JS,
+        _qos(PUBLISHER_DEPTH),
+        True,
+        description="Kalman estimate x^ [m], w^ [rad/s], d^ [V]",
+    ),
+    TopicSpec(
+        "/cnc/reference",
+        _JS,
+        _qos(2 * MAX_LOOKAHEAD_TICKS, transient_local=True),
+        False,
+        description="reference position [m] and feed velocity [m/s], ahead of /clock",
+    ),
+    TopicSpec(
+        "/cnc/program_info",
+        "std_msgs/msg/String",
+        _qos(1, transient_local=True),
+        False,
+        description="the loaded program, JSON",
+    ),
+    TopicSpec(
+        "/monitor/contour_error",
+        "geometry_msgs/msg/Vector3Stamped",
+        _qos(PUBLISHER_DEPTH),
+        True,
+        description="contour error [m]: x from the encoder, y from the true position",
+    ),
+    TopicSpec(
+        "/monitor/tracking_error",
+        _JS,
+        _qos(PUBLISHER_DEPTH),
+        True,
+        description="reference(k - d) - encoder(k) [m]",
+    ),
+    TopicSpec(
+        "/monitor/statistics",
+        "diagnostic_msgs/msg/DiagnosticArray",
+        _qos(PUBLISHER_DEPTH),
+        False,
+        description="running max, rms, count per metric; every 100 ticks and at the end",
+    ),
+    TopicSpec(
+        "/diagnostics",
+        "diagnostic_msgs/msg/DiagnosticArray",
+        _qos(10, transient_local=True),
+        False,
+        description="faults and the run's timing",
+    ),
+    TopicSpec(
+        "/recorder/progress",
+        "std_msgs/msg/String",
+        _qos(10),
+        False,
+        recorded=False,
+        description="the recorder's message counts, for the runner",
+    ),
+)
+
+_BY_NAME = {spec.name: spec for spec in CONTRACT}
+
+
+def topic(name: str) -> TopicSpec:
+    """The contract entry of ``name`` (``/axis_{axis}/command`` for the per-axis ones)."""
+    return _BY_NAME[name]
+
+
+def axis_topic(template: str, axis: str) -> str:
+    """``/axis_x/command`` from ``/axis_{axis}/command``."""
+    return _BY_NAME[template].for_axis(axis)
+
+
+def contract_topics(axes: tuple[str, ...] | list[str]) -> dict[str, TopicSpec]:
+    """Every concrete topic of a graph with these axes, in contract order."""
+    out: dict[str, TopicSpec] = {}
+    for spec in CONTRACT:
+        for axis in axes if "{axis}" in spec.name else (None,):
+            out[spec.for_axis(axis) if axis else spec.name] = spec
+    return out
+
+
+def reader_qos(name: str, depth: int | None = None) -> QoSProfile:
+    """A reader compatible with the publisher of ``name``: same reliability and durability."""
+    spec = _BY_NAME[name]
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth if depth is not None else spec.qos.depth,
+        reliability=spec.qos.reliability,
+        durability=spec.qos.durability,
+    )
