@@ -34,11 +34,12 @@ import time
 from collections.abc import Callable, Sequence
 
 from rclpy.executors import Executor, SingleThreadedExecutor
-from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
+
+from cnc_ros.polled_spin import take_queued
 
 __all__ = ["LockstepShutdown", "LockstepWaitSet", "exit_if_teardown_hangs"]
 
@@ -62,7 +63,7 @@ class LockstepWaitSet:
         omitted). It is only ever spun with a zero timeout from this thread.
     executor_every
         Spin the executor once (timeout 0) every this many dispatches even when no service is ready
-        (0: only when a service or the wake guard is ready).
+        (0: only when a service is ready).
     """
 
     def __init__(
@@ -82,10 +83,8 @@ class LockstepWaitSet:
         self.executor_every = int(executor_every)
         self._services = list(node.services)
         self._sigint_gc = SignalHandlerGuardCondition(context=self.context)
-        #: Trigger this (from any thread) to have the executor spun at the next wait.
-        self.wake_guard = GuardCondition(None, None, context=self.context)
         self._wait_set = _rclpy.WaitSet(
-            len(self.subscriptions), 2, 0, 0, len(self._services), 0, self.context.handle
+            len(self.subscriptions), 1, 0, 0, len(self._services), 0, self.context.handle
         )
         self._count = 0
         self.messages_taken = 0
@@ -97,10 +96,9 @@ class LockstepWaitSet:
         gc.freeze()
 
     def close(self) -> None:
-        """Release the guard conditions (the wait set itself is freed with this object)."""
-        for guard in (self._sigint_gc, self.wake_guard):
-            with contextlib.suppress(Exception):  # already gone at shutdown
-                guard.destroy()
+        """Release the signal guard condition (the wait set itself is freed with this object)."""
+        with contextlib.suppress(Exception):  # already gone at shutdown
+            self._sigint_gc.destroy()
 
     def __enter__(self) -> LockstepWaitSet:
         return self
@@ -139,34 +137,19 @@ class LockstepWaitSet:
         for srv in self._services:
             ws.add_service(srv.handle)
         ws.add_guard_condition(self._sigint_gc.handle)
-        ws.add_guard_condition(self.wake_guard.handle)
         timeout_ns = -1 if timeout_s is None else max(0, int(timeout_s * 1e9))
         with self.context.handle:
             ws.wait(timeout_ns)
         self._check_context()
         taken = 0
         for index, sub in enumerate(subs):
-            if not ws.is_ready("subscription", index):
-                continue
-            handle = sub.handle
-            callback = sub.callback
-            msg_type = sub.msg_type
-            raw = sub.raw
-            while True:
-                with handle:
-                    info = handle.take_message(msg_type, raw)
-                if info is None:
-                    break
-                taken += 1
-                callback(info[0])
+            if ws.is_ready("subscription", index):
+                taken += take_queued(sub)
         self.messages_taken += taken
         self._count += 1
-        guards = ws.get_ready_entities("guard_condition")
-        if guards:
-            if self._sigint_gc.handle.pointer in guards:
-                raise LockstepShutdown("signal received")
-            self.spin_executor()
-        elif self._services and ws.get_ready_entities("service"):
+        if ws.get_ready_entities("guard_condition"):  # the signal guard is the only one
+            raise LockstepShutdown("signal received")
+        if self._services and ws.get_ready_entities("service"):
             self.spin_executor()
         elif self.executor_every > 0 and self._count % self.executor_every == 0:
             self.executor.spin_once(timeout_sec=0.0)

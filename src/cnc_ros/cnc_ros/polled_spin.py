@@ -16,26 +16,53 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Callable
+from typing import Any
 
 import rclpy
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.subscription import Subscription
+
+__all__ = ["spin_polled", "take_all", "take_queued"]
+
+
+def take_queued(subscription: Subscription, deliver: Callable[[Any], None] | None = None) -> int:
+    """Take every message queued on ``subscription``, in order, and hand each to ``deliver``.
+
+    The one take-all loop of the graph (the lockstep wait set, this polling loop and the recorder's
+    drain all take through it): rclpy's executor takes one message per wake-up, so a node that falls
+    behind by a burst would pay one wait-set rebuild per message.
+
+    Parameters
+    ----------
+    subscription
+        Any rclpy subscription; a raw one yields the serialized bytes.
+    deliver
+        Called with each message; the subscription's own callback when None.
+
+    Returns
+    -------
+    int
+        Number of messages taken (0 when none was queued).
+    """
+    handle = subscription.handle
+    if deliver is None:
+        deliver = subscription.callback
+    msg_type, raw = subscription.msg_type, subscription.raw
+    taken = 0
+    with handle:  # held for the whole batch: one acquire per batch, not per message
+        take = handle.take_message
+        while True:
+            item = take(msg_type, raw)
+            if item is None:
+                return taken
+            deliver(item[0])
+            taken += 1
 
 
 def take_all(node: Node) -> int:
     """Take every queued message of every subscription of ``node`` into its callback; return the count."""
-    taken_total = 0
-    for sub in list(node.subscriptions):
-        with sub.handle:
-            take = sub.handle.take_message
-            msg_type, raw, callback = sub.msg_type, sub.raw, sub.callback
-            while True:
-                taken = take(msg_type, raw)
-                if taken is None:
-                    break
-                callback(taken[0])
-                taken_total += 1
-    return taken_total
+    return sum(take_queued(sub) for sub in list(node.subscriptions))
 
 
 def spin_polled(

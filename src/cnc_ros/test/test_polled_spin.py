@@ -14,7 +14,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Int64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from cnc_ros.polled_spin import spin_polled, take_all  # noqa: E402
+from cnc_ros.polled_spin import spin_polled, take_all, take_queued  # noqa: E402
 
 DOMAIN_ID = 64  # this package's node tests use 60-79
 
@@ -61,6 +61,30 @@ def test_take_all_hands_every_queued_message_to_its_own_callback(context):
     assert all(isinstance(b, bytes) for b in got_b)
     assert [int.from_bytes(b[4:12], "little", signed=True) for b in got_b] == [-i for i in range(300)]
     assert take_all(node) == 0
+    node.destroy_node()
+    talker.destroy_node()
+
+
+def test_take_queued_hands_each_message_to_the_given_function_instead_of_the_callback(context):
+    node = rclpy.create_node("polled", context=context)
+    talker = rclpy.create_node("talker", context=context)
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    by_callback, delivered = [], []
+    sub = node.create_subscription(Int64, "c", by_callback.append, qos, raw=True)
+    pub = talker.create_publisher(Int64, "c", qos)
+    _wait_matched([pub])
+    for i in range(50):
+        pub.publish(Int64(data=7 * i))
+    deadline = time.monotonic() + 10.0
+    taken = 0
+    while len(delivered) < 50:
+        assert time.monotonic() < deadline, len(delivered)
+        taken += take_queued(sub, delivered.append)
+        time.sleep(0.01)
+    assert taken == 50
+    assert by_callback == []
+    assert [int.from_bytes(b[4:12], "little", signed=True) for b in delivered] == [7 * i for i in range(50)]
+    assert take_queued(sub, delivered.append) == 0
     node.destroy_node()
     talker.destroy_node()
 
