@@ -94,7 +94,7 @@ def test_spin_polled_runs_timers_and_services_and_stops(context):
     client_node = rclpy.create_node("client", context=context)
     fired = []
     node.create_timer(0.05, lambda: fired.append(time.monotonic()))
-    node.create_service(Trigger, "~/ping", lambda req, resp: setattr(resp, "success", True) or resp)
+    node.create_service(Trigger, "~/ping", lambda _req, resp: setattr(resp, "success", True) or resp)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     client = client_node.create_client(Trigger, "/polled/ping")
