@@ -87,7 +87,6 @@ class LockstepWaitSet:
             len(self.subscriptions), 1, 0, 0, len(self._services), 0, self.context.handle
         )
         self._count = 0
-        self.messages_taken = 0
         # Everything allocated so far (modules, numpy, rclpy, the node) lives for the whole run: move it
         # out of the collector's reach, so that the collections the per-tick allocations trigger scan
         # only what the loop itself allocated. A full collection of the ~130 000 objects a servo holds at
@@ -145,7 +144,6 @@ class LockstepWaitSet:
         for index, sub in enumerate(subs):
             if ws.is_ready("subscription", index):
                 taken += take_queued(sub)
-        self.messages_taken += taken
         self._count += 1
         if ws.get_ready_entities("guard_condition"):  # the signal guard is the only one
             raise LockstepShutdown("signal received")

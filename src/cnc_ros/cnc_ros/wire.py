@@ -14,9 +14,9 @@ bytes and the NUL; a sequence is a ``uint32`` count and then its elements. The t
 function here against rclpy's own ``serialize_message`` / ``deserialize_message``.
 
 Only what the graph sends is covered: ``sensor_msgs/JointState``, ``rosgraph_msgs/Clock`` and
-``geometry_msgs/Vector3Stamped``. Decoders accept any content of these types (frame ids, names of any
-length, big-endian encapsulation); the encoders write an empty ``frame_id``, as every node of the graph
-does.
+``geometry_msgs/Vector3Stamped`` (encoded only: no node of the graph reads the contour error back).
+Decoders accept any content of their types (frame ids, names of any length, big-endian encapsulation);
+the encoders write an empty ``frame_id``, as every node of the graph does.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ __all__ = [
     "decode_clock",
     "decode_joint_state",
     "decode_stamp",
-    "decode_vector3_stamped",
     "encode_clock",
     "encode_vector3_stamped",
 ]
@@ -133,17 +132,6 @@ def decode_joint_state(
     except struct.error as exc:
         raise WireFormatError(f"JointState of {len(data)} bytes ends inside a field") from exc
     return sec, nanosec, tuple(names), position, velocity, effort
-
-
-def decode_vector3_stamped(data: bytes) -> tuple[int, int, tuple[float, float, float]]:
-    """A serialized ``geometry_msgs/Vector3Stamped`` as ``(sec, nanosec, (x, y, z))``."""
-    e = _endian(data)
-    sec, nanosec, _frame, offset = _stamp_and_frame(data, e)
-    offset = _pad(offset, 8)
-    try:
-        return sec, nanosec, struct.unpack_from(e + "3d", data, offset)
-    except struct.error as exc:
-        raise WireFormatError(f"Vector3Stamped of {len(data)} bytes ends inside the vector") from exc
 
 
 # The header with an empty frame id: stamp (8 bytes), length 1, NUL, then 3 bytes of padding to 16.

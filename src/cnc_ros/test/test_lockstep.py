@@ -54,7 +54,6 @@ def test_messages_are_taken_in_order_by_the_subscription_callback(context):
         for k in range(200, 250):
             pub.publish(Int64(data=k))
         assert loop.spin_until(lambda: len(got) == 250, 5.0)
-        assert loop.messages_taken == 250
     assert got == list(range(250))
     a.destroy_node()
     b.destroy_node()
