@@ -39,7 +39,7 @@ class ControlStrategy:
     @property
     def name(self) -> str:
         """The Table 2 name; a combination the paper did not test (e.g. ZPETC without DC) gets a name
-        outside :data:`STRATEGY_NAMES` (``zpetc+ppc``), which :meth:`from_name` refuses."""
+        outside :data:`STRATEGY_NAMES` (such as ``zpetc+ppc+ffric``), which :meth:`from_name` refuses."""
         parts = (
             (["zpetc"] if self.zpetc else []) + ["ppc"] + (["dc"] if self.disturbance_cancellation else [])
         )
