@@ -23,7 +23,6 @@ emulator that must run many times faster than real time.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,7 +82,6 @@ class ControllerOutput:
     command_v: float  #: u after DAC quantisation and saturation (V)
     ppc_command_v: float  #: u_ppc (V)
     friction_command_v: float  #: u_fc (V)
-    reference_position_mm: float  #: xr = x*_R(k) (mm), after the ZPETC
     reference_velocity_rad_s: float  #: wr (rad/s)
     estimated_position_mm: float  #: x^ (mm)
     estimated_velocity_rad_s: float  #: w^ (rad/s)
@@ -145,6 +143,11 @@ class AxisController:
         self.strategy = strategy
         if zpetc_changed and hasattr(self, "_zx"):
             self._reset_reference(self._zx[0])
+
+    @property
+    def friction_feedforward(self) -> FrictionFeedforward | None:
+        """The Eq. 33 model in use."""
+        return self._ffric
 
     def set_friction_feedforward(self, model: FrictionFeedforward) -> None:
         """Replace the Eq. 33 model (for example a new α)."""
@@ -210,13 +213,6 @@ class AxisController:
         # The estimator gets the voltage the amplifier really received, less the feedforward: u_ppc unless
         # the DAC saturated (quantisation alone is the input noise Rũ the filter was designed for).
         self._u_kf_prev = (command - u_fc) if abs(command - requested) > self._dac_half_step else u_ppc
-        out = ControllerOutput(command, u_ppc, u_fc, xr, wr, e0, e1, e2)
+        out = ControllerOutput(command, u_ppc, u_fc, wr, e0, e1, e2)
         self.last = out
         return out
-
-
-def finite_or_raise(name: str, value: float) -> float:
-    """Reject NaN and infinity in an input, naming it."""
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value

@@ -1,0 +1,171 @@
+"""The servo's bookkeeping outside ROS: which axis it serves, each tick's reference paired with its feedback.
+
+A servo process serves one axis, named by its namespace ``/axis_<a>`` (docs/node_graph.md): its
+``command`` and ``estimate`` are published by relative name, so a servo in the wrong namespace would
+publish where no plant listens. :func:`resolve_axis` refuses every such start with one line.
+
+Per tick k the servo needs two messages that arrive in either order: the interpolator's reference of
+tick k (published well ahead, buffered by stamp) and the plant's feedback of tick k. :class:`TickPairing`
+holds both and hands out, in tick order, every tick whose pair is complete; it also says how long a
+feedback has waited for its reference (the peer timeout) and, every few seconds while nothing arrives,
+what the servo is waiting for. :func:`updated_strategy` applies the run-time switches of the strategy.
+Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
+from typing import Any
+
+from cnc_core.strategy import ControlStrategy
+
+__all__ = ["AxisError", "TickPairing", "resolve_axis", "updated_strategy"]
+
+#: The namespace a servo of axis a runs in.
+_NAMESPACE = re.compile(r"/axis_([^/]+)")
+
+
+class AxisError(ValueError):
+    """The servo's axis is missing or inconsistent; ``str()`` is one line saying how to start it."""
+
+
+def _start_line(axis: str) -> str:
+    return f"ros2 run axis_servo servo --ros-args -r __ns:=/axis_{axis}"
+
+
+def resolve_axis(namespace: str, axis_parameter: str, axis_names: Sequence[str]) -> str:
+    """The axis a servo in ``namespace`` serves: ``axis_parameter``, or when empty the namespace's axis.
+
+    Raises
+    ------
+    AxisError
+        When the namespace is not ``/axis_<a>``, the parameter names another axis than the namespace,
+        or the axis is not one of ``axis_names``.
+    """
+    match = _NAMESPACE.fullmatch(namespace)
+    namespace_axis = match.group(1) if match else None
+    axis = axis_parameter or namespace_axis
+    if axis is not None and axis not in axis_names:
+        raise AxisError(
+            f"no axis {axis!r} on this machine (axis_names: {', '.join(axis_names)}): start one servo per "
+            f"configured axis, e.g.  {_start_line(axis_names[0])}"
+        )
+    if namespace_axis is None:
+        if namespace != "/":
+            problem = f"namespace {namespace} is not /axis_<a>"
+        elif axis is None:
+            problem = "no axis"
+        else:
+            problem = f"axis {axis!r} outside its namespace /axis_{axis}"
+        raise AxisError(f"{problem}: start it as  {_start_line(axis or axis_names[0])}")
+    if axis != namespace_axis:
+        raise AxisError(
+            f"axis {axis!r} disagrees with the namespace {namespace}: drop -p axis:={axis} or start it "
+            f"as  {_start_line(axis)}"
+        )
+    return axis
+
+
+class TickPairing:
+    """The references (by tick) and the feedbacks waiting for theirs, released in tick order.
+
+    Parameters
+    ----------
+    report_period_s
+        :meth:`waiting_for` says what is missing at most this often, and only after this long without
+        a feedback.
+    clock
+        Monotonic time in seconds (``time.monotonic``; a test passes its own).
+    """
+
+    def __init__(self, report_period_s: float = 3.0, clock: Callable[[], float] = time.monotonic) -> None:
+        self.references: dict[int, float] = {}  #: tick -> reference (mm)
+        self.pending: dict[int, tuple[float, float]] = {}  #: tick -> (xm mm, wm rad/s) awaiting its reference
+        self.next_tick: int | None = None  #: the tick expected next (None before the first)
+        self.pending_since_s: float | None = None  #: since when a feedback waits for its reference
+        self.report_period_s = report_period_s
+        self._clock = clock
+        self._last_feedback_s = self._last_report_s = clock()
+
+    def add_reference(self, tick: int, reference_mm: float) -> bool:
+        """Buffer the reference of ``tick``; True when a feedback is waiting (call :meth:`pop_ready`)."""
+        if self.next_tick is not None and tick < self.next_tick:
+            return False  # already past it
+        self.references[tick] = reference_mm
+        return bool(self.pending)
+
+    def add_feedback(self, tick: int, position_mm: float, velocity_rad_s: float) -> bool:
+        """Queue the feedback of ``tick``; False (ignored) when that tick was already computed."""
+        if self.next_tick is not None and tick < self.next_tick:
+            return False
+        self.pending[tick] = (position_mm, velocity_rad_s)
+        now = self._clock()
+        self._last_feedback_s = now
+        if self.pending_since_s is None:
+            self.pending_since_s = now
+        return True
+
+    def pop_ready(self) -> tuple[int, float, float, float, int | None] | None:
+        """The earliest waiting tick if its reference is here: ``(k, ref mm, xm mm, wm rad/s, expected)``.
+
+        ``expected`` is the tick that was due (None for the first tick, k unless feedback jumped). The
+        tick counts as computed from here on: its reference and every older one are dropped.
+        """
+        pending = self.pending
+        if not pending:
+            return None
+        k = min(pending)
+        refs = self.references
+        ref = refs.get(k)
+        if ref is None:
+            return None
+        xm, wm = pending.pop(k)
+        del refs[k]
+        # References arrive in tick order, so the stale ones are at the front of the dict; scanning the
+        # whole dict instead would cost the whole lookahead (10 000 entries) every tick.
+        while refs:
+            oldest = next(iter(refs))
+            if oldest > k:
+                break
+            del refs[oldest]
+        expected = self.next_tick
+        self.next_tick = k + 1
+        self.pending_since_s = self._clock() if pending else None
+        return k, ref, xm, wm, expected
+
+    def overdue_tick(self, timeout_s: float) -> int | None:
+        """The tick whose feedback has waited longer than ``timeout_s`` for its reference (0: never)."""
+        since = self.pending_since_s
+        if since is None or timeout_s <= 0 or self._clock() - since <= timeout_s:
+            return None
+        return min(self.pending)
+
+    def waiting_for(self) -> str | None:
+        """What the servo waits for, once per ``report_period_s`` without feedback; None otherwise."""
+        now = self._clock()
+        if now - max(self._last_feedback_s, self._last_report_s) < self.report_period_s:
+            return None
+        self._last_report_s = now
+        if self.pending:
+            return f"/cnc/reference of tick {min(self.pending)} (the interpolator; its feedback is here)"
+        if self.next_tick is not None:
+            return f"/drive/feedback of tick {self.next_tick} (the plant)"
+        if self.references:
+            return "/drive/feedback of the first tick (the plant)"
+        return "/cnc/reference (the interpolator) and /drive/feedback (the plant)"
+
+
+#: The run-time switches of the strategy: parameter -> field of :class:`ControlStrategy`.
+_SWITCHES = {
+    f"controller.{name}": name for name in ("disturbance_cancellation", "zpetc", "friction_feedforward")
+}
+
+
+def updated_strategy(strategy: ControlStrategy, changes: Mapping[str, Any]) -> ControlStrategy:
+    """``strategy`` with the switches among ``changes`` (``controller.zpetc``, ...) applied."""
+    return replace(
+        strategy, **{field: bool(changes[key]) for key, field in _SWITCHES.items() if key in changes}
+    )
