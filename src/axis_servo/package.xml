@@ -10,18 +10,13 @@
   <exec_depend>cnc_core</exec_depend>
   <exec_depend>cnc_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-control</exec_depend>
-
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
-  <exec_depend>drive_plant_sim</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
+  <test_depend>rcl_interfaces</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
