@@ -41,9 +41,12 @@ def test_augmented_model_matches_printed_digits(designs, axis):
 
 
 @pytest.mark.parametrize("axis", AXES)
-def test_kalman_gain_within_0_2_percent_of_eq5(designs, axis):
+def test_kalman_gain_within_0_002_percent_of_eq5(designs, axis):
+    # README: within 0.002 % of Eq. 5. Eq. 5 prints six decimals, so an entry as small as 0.000639 (y,
+    # row 1, column 2) carries only three significant digits: there the printing itself rounds by up to
+    # half a unit of the sixth decimal (5e-7, 0.08 % of it), and that is all the test can ask.
     gain = designs[axis].kalman_gain
-    np.testing.assert_allclose(gain, paper.KALMAN_GAIN[axis], rtol=2e-3)
+    np.testing.assert_allclose(gain, paper.KALMAN_GAIN[axis], rtol=2e-5, atol=5e-7)
 
 
 @pytest.mark.parametrize("axis", AXES)
@@ -85,8 +88,15 @@ def test_controllability_matrix_eq_11(designs, axis):
 
 
 @pytest.mark.parametrize("axis", AXES)
-def test_feedback_gain_within_0_1_percent_of_eq13(designs, axis):
-    np.testing.assert_allclose(designs[axis].feedback_gain.ravel(), paper.FEEDBACK_GAIN[axis], rtol=1e-3)
+def test_feedback_gain_eq13_to_the_printed_digits(designs, axis):
+    gain = designs[axis].feedback_gain.ravel()
+    if axis == "x":
+        np.testing.assert_array_equal(np.round(gain, 4), paper.FEEDBACK_GAIN["x"])
+    else:
+        # y: Kc2 to the printed digits; Kc1 = 53.08370 rounds to 53.0837, one unit of the fourth decimal
+        # below the printed 53.0838 (README says so), inside the acceptance tolerance of 0.1 %.
+        assert round(gain[1], 4) == paper.FEEDBACK_GAIN["y"][1]
+        assert gain[0] == pytest.approx(paper.FEEDBACK_GAIN["y"][0], rel=1e-3)
 
 
 @pytest.mark.parametrize("axis", AXES)
@@ -104,7 +114,7 @@ def test_table1_zeros_poles_gain(designs, axis):
 @pytest.mark.parametrize("axis", AXES)
 def test_zpetc_eq31(designs, axis):
     zp = designs[axis].zpetc
-    assert zp.gain == pytest.approx(paper.ZPETC_GAIN[axis], rel=5e-3)
+    assert round(zp.gain, 4) == paper.ZPETC_GAIN[axis]  # README: the gain to the printed digits
     assert zp.preview_steps == 2
     roots = np.roots(zp.numerator)
     real_root = roots[np.argmin(np.abs(roots.imag))].real

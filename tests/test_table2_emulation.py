@@ -68,25 +68,69 @@ def test_zpetc_cuts_the_maximum_contour_error(runs, path, factor):
     assert dc / zpetc >= factor, (dc, zpetc)
 
 
-@pytest.mark.parametrize("strategy", ["ppc", "ppc+dc"])
-def test_circle_feedback_rows_within_25_percent_of_table2(runs, strategy):
+@pytest.mark.parametrize(("strategy", "rel"), [("ppc", 0.11), ("ppc+dc", 0.05)])
+def test_circle_feedback_rows_max_contour_error_near_table2(runs, strategy, rel):
+    # README: within 11 % (PPC) and 5 % (PPC+DC) of the paper's maxima.
     emulated = median(runs["circle", strategy, False], "contour_error_um", "max")
-    assert emulated == pytest.approx(TABLE2["circle", strategy, False].contour[0], rel=0.25)
+    assert emulated == pytest.approx(TABLE2["circle", strategy, False].contour[0], rel=rel)
+
+
+@pytest.mark.parametrize("path", ["circle", "diamond"])
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_ppc_dc_tracking_rms_within_7_percent_of_table2(runs, path, axis):
+    # README ("Table 2's window"): the PPC+DC tracking RMS rows match the paper's within 7 % there.
+    emulated = median(runs[path, "ppc+dc", False], "tracking_error_um", axis, "rms")
+    printed = getattr(TABLE2[path, "ppc+dc", False], f"tracking_{axis}")[1]
+    assert emulated == pytest.approx(printed, rel=0.07)
+
+
+@pytest.mark.parametrize("path", ["circle", "diamond"])
+@pytest.mark.parametrize("window", ["table2_error_um", None])
+def test_friction_feedforward_lowers_the_contour_error(runs, path, window):
+    # Table 2: adding FFRIC to ZPETC+PPC+DC lowers both the maximum and the RMS contour error on both
+    # paths (circle 10.78 -> 10.77 and 2.18 -> 1.99 µm; diamond 10.31 -> 9.75 and 2.63 -> 2.50 µm). Here in
+    # Table 2's window and over the motion alone (window None: contour_error_um of the summary).
+    for stat in ("max", "rms"):
+        without = median(runs[path, "zpetc+ppc+dc", False], "contour_error_um", stat, window=window)
+        with_ffric = median(runs[path, "zpetc+ppc+dc+ffric", False], "contour_error_um", stat, window=window)
+        assert with_ffric < without, (stat, without, with_ffric)
 
 
 def test_ppc_leaves_a_static_friction_error_at_rest_and_dc_removes_it(runs):
     # Measured with the encoder, as the paper measured (Fig. 3).
+    config = load_config()
+    offset_um = config.simulation["initial_offset_mm"] * 1e3  # Fig. 3a: 12 µm
+    bound_um = {}
+    for a in ("x", "y"):
+        ax = config.axis(a)
+        kakt = ax["amplifier_gain_a_per_v"] * ax["torque_constant_nm_per_a"]
+        t_stat = max(ax["friction"]["static_positive_nm"], -ax["friction"]["static_negative_nm"])
+        kc1 = paper.FEEDBACK_GAIN[a][0]  # V/mm, Eq. 13
+        # PPC pushes with Kc1·e·Ka·Kt for an error e: 12 µm gives 1.8 N·m (x) and 2.3 N·m (y), below the
+        # static friction (2.7-3.7 N·m), so the axis never breaks away before the motion and the error
+        # stays the starting offset. After the motion it can stop anywhere PPC cannot push it out of:
+        # |e| <= T_stat / (Ka Kt Kc1), 24.3 µm (x) and 19.0 µm (y), plus the encoder's count.
+        assert kc1 * offset_um * 1e-3 * kakt < t_stat
+        bound_um[a] = t_stat / (kakt * kc1) * 1e3 + ENCODER_COUNT_UM
     for path in ("circle", "diamond"):
         for s in runs[path, "ppc", False]:
             rest = s["rest_error_um"]
-            # Order 10 µm (Fig. 3a: 12 µm before, 10 µm after); bounded by T_stat / (Ka Kt Kc1) ≈ 24 µm.
-            assert 3.0 < max(abs(v) for when in ("before", "after") for v in rest[when].values()) < 25.0
-        for s in runs[path, "ppc+dc", False]:
-            for when in ("before", "after"):
-                assert all(abs(v) < ENCODER_COUNT_UM for v in s["rest_error_um"][when].values())
-                # The true position lies within the count the encoder reads (floor quantisation), so its
-                # error can approach one count even when the reading is exact; hunting adds a little.
-                assert all(abs(v) < 1.5 * ENCODER_COUNT_UM for v in s["rest_error_true_um"][when].values())
+            for a in ("x", "y"):
+                assert rest["before"][a] == pytest.approx(offset_um, abs=ENCODER_COUNT_UM), (path, a)
+                assert abs(rest["after"][a]) < bound_um[a], (path, a)
+        # With DC (every strategy that has it, in air and cutting) at most one count on the encoder.
+        for (p, strategy, _), summaries in runs.items():
+            if p != path or "dc" not in strategy.split("+"):
+                continue
+            for s in summaries:
+                for when in ("before", "after"):
+                    rest = s["rest_error_um"][when]
+                    assert all(abs(v) <= ENCODER_COUNT_UM * (1 + 1e-9) for v in rest.values()), (p, strategy)
+                    # The true position lies within the count the encoder reads (floor quantisation), so
+                    # its error can approach one count even when the reading is exact; hunting adds a
+                    # little.
+                    true = s["rest_error_true_um"][when]
+                    assert all(abs(v) < 1.5 * ENCODER_COUNT_UM for v in true.values()), (p, strategy)
 
 
 @pytest.mark.parametrize("path", ["circle", "diamond"])
