@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings  # noqa: E402
 from cnc_interpolator.toolpath import paper_circle  # noqa: E402
-from cnc_ros.node_graph_harness import NodeGraph  # noqa: E402
+from cnc_ros.harness import NodeGraph  # noqa: E402
 
 BIN = Path(sys.executable).parent
 LOOKAHEAD = 10

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from cnc_interpolator.toolpath import paper_circle  # noqa: E402
-from cnc_ros.node_graph_harness import NodeGraph  # noqa: E402
+from cnc_ros.harness import NodeGraph  # noqa: E402
 from contour_monitor.analysis import metrics_from_arrays  # noqa: E402
 
 BIN = Path(sys.executable).parent

@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-from cnc_ros.node_graph_harness import NodeGraph  # noqa: E402
+from cnc_ros.harness import NodeGraph  # noqa: E402
 from contour_monitor.analysis import mcap_file_of  # noqa: E402
 from contour_monitor.mcap_writer import read_rosbag2_metadata  # noqa: E402
 from contour_monitor.recorder_node import CdrCanonicalizer  # noqa: E402
