@@ -2,7 +2,10 @@
 
 The core modules import no rclpy: :mod:`~cnc_interpolator.toolpath` (geometry),
 :mod:`~cnc_interpolator.gcode` (G-code reader), :mod:`~cnc_interpolator.feed_profile` (jerk-limited
-feed profile) and :mod:`~cnc_interpolator.interpolator` (sampled reference).
+feed profile), :mod:`~cnc_interpolator.interpolator` (sampled reference),
+:mod:`~cnc_interpolator.build` (the interpolator of a program on a machine configuration) and
+:mod:`~cnc_interpolator.lookahead` (which references go out ahead of the clock). The node,
+:mod:`~cnc_interpolator.interpolator_node`, publishes them.
 """
 
 from cnc_interpolator.feed_profile import FeedProfile

@@ -1,11 +1,18 @@
-"""The interpolator's settings from a machine configuration: the one builder the engine and the node use."""
+"""The interpolator of a program on a machine configuration: the builder the engine and the nodes use."""
 
 from __future__ import annotations
 
-from cnc_core.config import MachineConfig
-from cnc_interpolator.interpolator import InterpolatorSettings
+from pathlib import Path
 
-__all__ = ["interpolator_settings"]
+from cnc_core.config import MachineConfig
+from cnc_interpolator.gcode import load_gcode
+from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
+from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
+
+__all__ = ["PAPER_PATHS", "build_interpolator", "interpolator_settings", "load_path"]
+
+#: The toolpaths of Section 5 by the name a ``path`` parameter or ``--path`` gives them.
+PAPER_PATHS = {"circle": paper_circle, "diamond": paper_diamond}
 
 
 def interpolator_settings(config: MachineConfig) -> InterpolatorSettings:
@@ -20,3 +27,22 @@ def interpolator_settings(config: MachineConfig) -> InterpolatorSettings:
         dwell_before_s=s["dwell_before_s"],
         dwell_after_s=s["dwell_after_s"],
     )
+
+
+def load_path(spec: str, config: MachineConfig) -> tuple[Toolpath, tuple[float, ...] | None]:
+    """A name of :data:`PAPER_PATHS` or a G-code file: the toolpath (mm) and its programmed feeds (mm/s).
+
+    The feeds are None for a built-in path (the feed limit throughout). G-code rapids (``G0``) move at
+    the feed limit ``trajectory.feed_mm_s``. Raises :class:`~cnc_interpolator.gcode.GCodeError` for a
+    malformed program and ``OSError`` for an unreadable file.
+    """
+    if spec in PAPER_PATHS:
+        return PAPER_PATHS[spec](), None
+    program = load_gcode(Path(spec), rapid_feed_mm_s=config.trajectory["feed_mm_s"])
+    return program.toolpath, program.feeds_mm_s
+
+
+def build_interpolator(spec: str, config: MachineConfig) -> Interpolator:
+    """The interpolator of program ``spec`` (see :func:`load_path`) on ``config``'s machine."""
+    toolpath, feeds = load_path(spec, config)
+    return Interpolator(toolpath, feeds, interpolator_settings(config))

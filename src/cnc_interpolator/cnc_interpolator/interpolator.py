@@ -41,7 +41,10 @@ __all__ = ["Interpolator", "InterpolatorSettings", "MotionBlock", "ReferenceStat
 
 @dataclass(frozen=True)
 class InterpolatorSettings:
-    """Interpolation settings (defaults: the paper's Section 5 values).
+    """Interpolation settings.
+
+    No field but ``split_at_feed_change`` has a default: the values come from the machine configuration
+    (:func:`cnc_interpolator.build.interpolator_settings`), whose schema holds the one set of defaults.
 
     Parameters
     ----------
@@ -64,13 +67,13 @@ class InterpolatorSettings:
         when False a block runs at the smallest feed within it.
     """
 
-    sample_period_s: float = 0.001
-    feed_mm_s: float = 170.0
-    acceleration_mm_s2: float = 2000.0
-    jerk_mm_s3: float = 50000.0
-    corner_stop_angle_deg: float = 5.0
-    dwell_before_s: float = 0.05
-    dwell_after_s: float = 0.1
+    sample_period_s: float
+    feed_mm_s: float
+    acceleration_mm_s2: float
+    jerk_mm_s3: float
+    corner_stop_angle_deg: float
+    dwell_before_s: float
+    dwell_after_s: float
     split_at_feed_change: bool = True
 
     def __post_init__(self) -> None:
@@ -90,8 +93,6 @@ class MotionBlock:
 
     Attributes
     ----------
-    first_segment, end_segment
-        Segment index range ``[first_segment, end_segment)`` of the toolpath.
     path_start_mm
         Path arc length (mm) at the start of the block.
     length_mm
@@ -104,8 +105,6 @@ class MotionBlock:
         The block's feed profile.
     """
 
-    first_segment: int
-    end_segment: int
     path_start_mm: float
     length_mm: float
     feed_mm_s: float
@@ -150,7 +149,7 @@ class Interpolator:
         Programmed feed (mm/s) per segment (e.g. :attr:`GCodeProgram.feeds_mm_s`); ``None`` means
         ``settings.feed_mm_s`` everywhere.
     settings
-        Limits, period and dwells; ``None`` means :class:`InterpolatorSettings` defaults.
+        Limits, period and dwells.
 
     Raises
     ------
@@ -161,12 +160,11 @@ class Interpolator:
     def __init__(
         self,
         toolpath: Toolpath,
-        feeds_mm_s: tuple[float, ...] | list[float] | np.ndarray | None = None,
-        settings: InterpolatorSettings | None = None,
+        feeds_mm_s: tuple[float, ...] | list[float] | np.ndarray | None,
+        settings: InterpolatorSettings,
     ) -> None:
         self.toolpath = toolpath
-        self.settings = settings if settings is not None else InterpolatorSettings()
-        st = self.settings
+        self.settings = st = settings
         n = len(toolpath.segments)
         if feeds_mm_s is None:
             feeds = [st.feed_mm_s] * n
@@ -191,7 +189,7 @@ class Interpolator:
         self._end_point = toolpath.point_at(toolpath.length)
 
     @classmethod
-    def from_program(cls, program, settings: InterpolatorSettings | None = None) -> Interpolator:
+    def from_program(cls, program, settings: InterpolatorSettings) -> Interpolator:
         """Interpolator for a :class:`~cnc_interpolator.gcode.GCodeProgram` (its path and feeds)."""
         return cls(program.toolpath, program.feeds_mm_s, settings)
 
@@ -228,7 +226,7 @@ class Interpolator:
             length = cum[end] - cum[first]
             feed = min(min(self.feeds_mm_s[first:end]), st.feed_mm_s)
             profile = FeedProfile(length, feed, st.acceleration_mm_s2, st.jerk_mm_s3)
-            blocks.append(MotionBlock(first, end, cum[first], length, feed, t, profile))
+            blocks.append(MotionBlock(cum[first], length, feed, t, profile))
             t += profile.duration_s
         return tuple(blocks)
 
@@ -271,6 +269,20 @@ class Interpolator:
         """
         state = self.state_at(int(k) * self.settings.sample_period_s)
         return state.position_mm, state.velocity_mm_s
+
+    @property
+    def motion_start_tick(self) -> int:
+        """The first tick of the motion: the tick at :attr:`motion_start_s`."""
+        return self._n_before
+
+    @property
+    def motion_end_tick(self) -> int:
+        """The tick nearest the end of the motion (the reference at rest again, to within a tick).
+
+        The one definition of the motion window on the tick clock: the node's ``/cnc/program_info``, the
+        engine's run plan and the metrics' windows all take it from here.
+        """
+        return self._n_before + round(self.duration_s / self.settings.sample_period_s)
 
     @property
     def total_duration_s(self) -> float:

@@ -50,10 +50,6 @@ class Line:
             return np.array([1.0, 0.0])
         return np.array([(self.end[0] - self.start[0]) / L, (self.end[1] - self.start[1]) / L])
 
-    def curvature_at(self, s: float) -> float:
-        """Signed curvature (1/mm), positive turning left. Zero on a line."""
-        return 0.0
-
 
 @dataclass(frozen=True)
 class Arc:
@@ -110,10 +106,6 @@ class Arc:
         a = self._angle_at(s)
         sign = 1.0 if self.ccw else -1.0
         return np.array([-sign * math.sin(a), sign * math.cos(a)])
-
-    def curvature_at(self, s: float) -> float:
-        """Signed curvature (1/mm): +1/R counter-clockwise, -1/R clockwise."""
-        return (1.0 if self.ccw else -1.0) / self.radius
 
 
 Segment = Line | Arc

@@ -1,5 +1,6 @@
 """Interpolator: the paper's circle and diamond, corner stops, tangent joins, timing and the tick API."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,6 +15,16 @@ TS = 0.001
 # Accelerating from rest to F and back to rest takes F/A + A/J = 0.125 s and covers F (F/A + A/J) = 21.25 mm,
 # so a rest-to-rest move of L >= 21.25 mm lasts L/F + F/A + A/J.
 RAMP_S = F / A + A / J
+# Section 5's limits and 5° corner threshold; rests of 50 and 100 ticks, short enough to keep tests fast.
+SETTINGS = InterpolatorSettings(
+    sample_period_s=TS,
+    feed_mm_s=F,
+    acceleration_mm_s2=A,
+    jerk_mm_s3=J,
+    corner_stop_angle_deg=5.0,
+    dwell_before_s=0.05,
+    dwell_after_s=0.1,
+)
 
 
 def full_profile_duration(L):
@@ -22,7 +33,7 @@ def full_profile_duration(L):
 
 
 def test_circle_duration_closed_form_and_timing():
-    ip = Interpolator(paper_circle())
+    ip = Interpolator(paper_circle(), None, SETTINGS)
     T = 2 * math.pi * 35 / F + RAMP_S  # 1.41859697... s
     assert ip.duration_s == pytest.approx(T, abs=1e-12)
     assert len(ip.blocks) == 1
@@ -40,7 +51,7 @@ def test_circle_duration_closed_form_and_timing():
 
 
 def test_circle_geometry_start_and_direction():
-    ip = Interpolator(paper_circle())
+    ip = Interpolator(paper_circle(), None, SETTINGS)
     p, v = ip.position_mm, ip.velocity_mm_s
     assert np.max(np.abs(np.hypot(p[:, 0], p[:, 1]) - 35.0)) < 1e-9
     # Rest at the bottom (0, -35) during the dwell before and after (a closed path ends where it starts).
@@ -59,7 +70,7 @@ def test_circle_geometry_start_and_direction():
 
 
 def test_velocity_is_feed_times_tangent_and_consistent_with_position():
-    ip = Interpolator(paper_circle())
+    ip = Interpolator(paper_circle(), None, SETTINGS)
     p, v = ip.position_mm, ip.velocity_mm_s
     speed = np.hypot(v[:, 0], v[:, 1])
     assert np.allclose(speed, ip.feed_mm_s, atol=1e-9)
@@ -72,7 +83,7 @@ def test_velocity_is_feed_times_tangent_and_consistent_with_position():
 
 
 def test_diamond_stops_at_every_corner():
-    ip = Interpolator(paper_diamond())
+    ip = Interpolator(paper_diamond(), None, SETTINGS)
     side = 49.497
     assert len(ip.blocks) == 4
     block_T = full_profile_duration(side)
@@ -95,7 +106,7 @@ def test_diamond_stops_at_every_corner():
 def test_tangent_join_does_not_stop():
     # A line along +x into a tangent CCW quarter arc (centre (20, 10)), then a line along +y.
     prog = parse_gcode("G1 X20 Y0 F10200\nG3 X30 Y10 I0 J10\nG1 Y30\nM30\n")
-    ip = Interpolator.from_program(prog)
+    ip = Interpolator.from_program(prog, SETTINGS)
     L = 20 + 10 * math.pi / 2 + 20
     assert len(ip.blocks) == 1
     assert ip.duration_s == pytest.approx(full_profile_duration(L), abs=1e-12)
@@ -112,22 +123,22 @@ def test_tangent_join_does_not_stop():
 def test_corner_stop_angle_threshold(turn_deg, blocks):
     a = math.radians(turn_deg)
     path = Toolpath((Line((0, 0), (30, 0)), Line((30, 0), (30 + 30 * math.cos(a), 30 * math.sin(a)))))
-    ip = Interpolator(path, settings=InterpolatorSettings(corner_stop_angle_deg=5.0))
+    ip = Interpolator(path, None, SETTINGS)
     assert len(ip.blocks) == blocks
 
 
 def test_feed_changes_and_cap():
     prog = parse_gcode("G1 X30 F600\nG1 X60 F1200\nG1 X90 F60000\n")  # 10, 20, 1000 mm/s, collinear
-    ip = Interpolator.from_program(prog)
+    ip = Interpolator.from_program(prog, SETTINGS)
     assert [b.feed_mm_s for b in ip.blocks] == pytest.approx([10.0, 20.0, F])  # capped at feed_mm_s
-    merged = Interpolator.from_program(prog, InterpolatorSettings(split_at_feed_change=False))
+    merged = Interpolator.from_program(prog, dataclasses.replace(SETTINGS, split_at_feed_change=False))
     assert len(merged.blocks) == 1 and merged.blocks[0].feed_mm_s == pytest.approx(10.0)
     assert merged.feed_mm_s.max() == pytest.approx(10.0)
 
 
 def test_sample_api_and_holding():
-    settings = InterpolatorSettings(dwell_before_s=0.01, dwell_after_s=0.02)
-    ip = Interpolator(paper_diamond(), settings=settings)
+    settings = dataclasses.replace(SETTINGS, dwell_before_s=0.01, dwell_after_s=0.02)
+    ip = Interpolator(paper_diamond(), None, settings)
     for k in (0, 5, 10, 11, 500, ip.num_samples - 1):
         pos, vel = ip.sample(k)
         assert np.array_equal(pos, ip.position_mm[k]) and np.array_equal(vel, ip.velocity_mm_s[k])
@@ -140,7 +151,9 @@ def test_sample_api_and_holding():
 
 
 def test_no_dwell_starts_at_tick_zero():
-    ip = Interpolator(paper_circle(), settings=InterpolatorSettings(dwell_before_s=0.0, dwell_after_s=0.0))
+    ip = Interpolator(
+        paper_circle(), None, dataclasses.replace(SETTINGS, dwell_before_s=0.0, dwell_after_s=0.0)
+    )
     assert ip.motion_start_s == 0.0
     assert ip.num_samples == math.ceil(ip.duration_s / TS) + 1
     assert ip.feed_mm_s[-1] == 0.0 and ip.feed_mm_s[1] > 0.0
@@ -148,12 +161,12 @@ def test_no_dwell_starts_at_tick_zero():
 
 def test_invalid_inputs():
     with pytest.raises(ValueError):
-        Interpolator(paper_diamond(), feeds_mm_s=[100.0, 100.0])
+        Interpolator(paper_diamond(), [100.0, 100.0], SETTINGS)
     with pytest.raises(ValueError):
-        Interpolator(paper_diamond(), feeds_mm_s=[100.0, 0.0, 100.0, 100.0])
+        Interpolator(paper_diamond(), [100.0, 0.0, 100.0, 100.0], SETTINGS)
     for bad in [{"sample_period_s": 0.0}, {"jerk_mm_s3": -1.0}, {"dwell_after_s": -0.1}]:
         with pytest.raises(ValueError):
-            InterpolatorSettings(**bad)
+            dataclasses.replace(SETTINGS, **bad)
 
 
 def test_core_modules_do_not_import_rclpy():
@@ -162,6 +175,7 @@ def test_core_modules_do_not_import_rclpy():
 
     code = (
         "import sys, cnc_interpolator.gcode, cnc_interpolator.feed_profile, cnc_interpolator.interpolator\n"
+        "import cnc_interpolator.build, cnc_interpolator.lookahead\n"
         "sys.exit(1 if 'rclpy' in sys.modules else 0)"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
@@ -175,3 +189,13 @@ def test_vectorised_points_match_scalar_toolpath():
     for si, p, t in zip(s, points, tangents, strict=True):
         assert np.allclose(p, path.point_at(si), atol=1e-12)
         assert np.allclose(t, path.tangent_at(si), atol=1e-12)
+
+
+def test_motion_window_on_the_tick_clock():
+    # Circle: 50 ticks of rest, then 1.418597 s of motion (2π·35/F + F/A + A/J), nearest tick 1419.
+    circle = Interpolator(paper_circle(), None, SETTINGS)
+    assert (circle.motion_start_tick, circle.motion_end_tick) == (50, 50 + 1419)
+    # Diamond: four sides of 49.497 mm, each L/F + F/A + A/J = 0.416159 s: 1.664635 s, nearest tick 1665.
+    diamond = Interpolator(paper_diamond(), None, SETTINGS)
+    assert 4 * full_profile_duration(49.497) == pytest.approx(1.664635, abs=1e-6)
+    assert (diamond.motion_start_tick, diamond.motion_end_tick) == (50, 50 + 1665)

@@ -1,0 +1,116 @@
+"""What the interpolator node publishes ahead of the clock: each tick once, in order, at the right time."""
+
+import math
+
+import pytest
+
+from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
+from cnc_interpolator.lookahead import Program, ReferenceStream, last_tick_allowed
+from cnc_interpolator.toolpath import paper_circle
+
+F, A, J, TS = 170.0, 2000.0, 50000.0, 0.001  # Section 5
+SETTINGS = InterpolatorSettings(
+    sample_period_s=TS,
+    feed_mm_s=F,
+    acceleration_mm_s2=A,
+    jerk_mm_s3=J,
+    corner_stop_angle_deg=5.0,
+    dwell_before_s=0.05,
+    dwell_after_s=0.1,
+)
+# The circle's motion: 2π·35 mm at F plus the ramps F/A + A/J (rest to rest) = 1.418597 s.
+MOTION_S = 2 * math.pi * 35.0 / F + F / A + A / J
+# 50 ticks at rest, the motion rounded up to a tick, the first tick at rest, 100 more at rest.
+CIRCLE_TICKS = 50 + math.ceil(MOTION_S / TS) + 1 + 100
+LOOKAHEAD, HOLD = 10_000, 500
+
+
+def circle() -> Program:
+    return Program("circle", Interpolator(paper_circle(), None, SETTINGS))
+
+
+@pytest.mark.parametrize(
+    ("clock", "end", "lookahead", "hold", "last"),
+    [
+        (-1, None, LOOKAHEAD, HOLD, 499),  # not started: the start point, hold ticks ahead
+        (100, None, LOOKAHEAD, HOLD, 600),
+        (-1, None, 10, HOLD, 9),  # the hold lookahead is capped at the lookahead
+        (-1, 3200, LOOKAHEAD, HOLD, 3199),  # a program shorter than the lookahead: all before tick 0
+        (2698, 3200, LOOKAHEAD, HOLD, 3199),  # nothing past the end until the clock is hold ticks short
+        (2700, 3200, LOOKAHEAD, HOLD, 3200),  # then the end point at rest, hold ticks ahead
+        (5000, 3200, LOOKAHEAD, HOLD, 5500),
+        (-1, 20_000, LOOKAHEAD, HOLD, 9999),  # a longer program: the lookahead
+        (15_000, 20_000, LOOKAHEAD, HOLD, 19_999),
+    ],
+)
+def test_last_tick_allowed(clock, end, lookahead, hold, last):
+    assert last_tick_allowed(clock, end, lookahead, hold) == last
+
+
+def test_program_places_the_reference_on_the_tick_clock_in_si_units():
+    interp = Interpolator(paper_circle(), None, SETTINGS)
+    prog = Program("circle", interp)
+    assert prog.num_samples == CIRCLE_TICKS
+    assert prog.reference(0) == ([0.0, -0.035], [0.0, 0.0])  # the circle's bottom, before the start
+    prog.start_tick = 7
+    assert prog.end_tick == 7 + CIRCLE_TICKS
+    assert prog.reference(6) == ([0.0, -0.035], [0.0, 0.0])
+    for i in (0, 60, 700, CIRCLE_TICKS - 1):  # multiplied, never divided: as the engine converts
+        assert prog.reference(7 + i) == (
+            (interp.position_mm[i] * 1e-3).tolist(),
+            (interp.velocity_mm_s[i] * 1e-3).tolist(),
+        )
+    end_position, end_velocity = prog.reference(7 + CIRCLE_TICKS + 1000)
+    assert end_position == pytest.approx([0.0, -0.035], abs=1e-12) and end_velocity == [0.0, 0.0]
+
+
+def test_each_tick_goes_out_once_in_order_whatever_clocks_are_seen():
+    stream = ReferenceStream(circle(), 100, 20, autostart=True)
+    sent: list[int] = []
+    # A polled reader sees only the newest clock: some ticks are skipped, some seen twice.
+    for clock in (-1, -1, 0, 3, 3, 50, 51, 400, 1000, CIRCLE_TICKS + 5, CIRCLE_TICKS + 6):
+        sent.extend(stream.due(clock))
+    assert sent == list(range(CIRCLE_TICKS + 6 + 20 + 1))
+
+
+def test_start_at_the_first_unpublished_tick_and_program_info():
+    stream = ReferenceStream(circle(), LOOKAHEAD, HOLD, autostart=False)
+    info = stream.info()
+    assert not info["started"]
+    assert info["start_tick"] is info["num_samples"] is info["motion_start_tick"] is None
+    assert info["motion_end_tick"] is None and info["program_ticks"] == CIRCLE_TICKS
+    assert stream.due(-1) == range(0, HOLD)  # the start point, hold ticks ahead
+    assert stream.due(3) == range(HOLD, HOLD + 4)
+    assert stream.start() == (True, f"program 'circle' starts at tick {HOLD + 4}")
+    ok, message = stream.start()
+    assert not ok and "already started" in message
+    assert stream.info() == {
+        "path": "circle",
+        "sample_period_s": TS,
+        "started": True,
+        "start_tick": HOLD + 4,
+        "num_samples": HOLD + 4 + CIRCLE_TICKS,
+        "motion_start_tick": HOLD + 4 + 50,
+        "motion_end_tick": HOLD + 4 + 50 + round(MOTION_S / TS),
+        "program_ticks": CIRCLE_TICKS,
+        "lookahead_ticks": LOOKAHEAD,
+        "hold_lookahead_ticks": HOLD,
+    }
+    assert stream.due(3) == range(HOLD + 4, HOLD + 4 + CIRCLE_TICKS)  # all of it: shorter than 10 000
+
+
+def test_load_is_refused_while_a_program_runs():
+    stream = ReferenceStream(circle(), 100, 20, autostart=True)
+    stream.due(-1)
+    refusal = stream.load_refusal()
+    assert refusal is not None and "running (ticks up to" in refusal
+    stream.due(CIRCLE_TICKS - 101)  # the clock 100 short of the end: its last tick goes out
+    assert stream.next_tick == CIRCLE_TICKS and stream.load_refusal() is None
+    assert (
+        stream.load(circle(), autostart=True)
+        == f"loaded 'circle': {CIRCLE_TICKS} ticks, started at tick {CIRCLE_TICKS}"
+    )
+    assert stream.running() and stream.info()["start_tick"] == CIRCLE_TICKS
+    waiting = ReferenceStream(circle(), 100, 20, autostart=False)
+    assert waiting.load_refusal() is None and not waiting.running()
+    assert waiting.load(circle(), autostart=False).endswith("waiting for ~/start")
