@@ -80,7 +80,10 @@ RUN_PARAMETERS: dict[str, dict[str, Field]] = {
     },
     "interpolator": {
         "path": Field(
-            str, "toolpath: circle, diamond or a G-code (.ngc) file; applied by ~/load", default="circle"
+            str,
+            "toolpath: circle, diamond or a G-code (.ngc) file; applied by ~/load",
+            default="circle",
+            dynamic_in=("interpolator",),
         ),
         "lookahead_ticks": Field(
             int,

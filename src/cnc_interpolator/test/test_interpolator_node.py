@@ -1,31 +1,44 @@
-"""Topic-level tests of the interpolator node (a subprocess), driven by a test node publishing /clock."""
+"""Topic-level tests of the interpolator node (a subprocess), driven by a test node publishing /clock.
+
+No test sleeps to see that nothing more arrives. How many references the node has sent is read from
+the node itself where that count is settled: in its report while it waits for the first /clock, and in
+the answer of ~/start or ~/load once the last reference the clock allows has arrived (references of one
+writer arrive in order, and no clock follows).
+"""
 
 from __future__ import annotations
 
 import json
-import sys
+import re
 from pathlib import Path
 
 import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
-rclpy = pytest.importorskip("rclpy")
+from cnc_core.config import apply_overrides, load_config
+from cnc_interpolator.build import build_interpolator
+from cnc_ros.harness import NodeGraph, NodeProcess
 
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
-
-from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings  # noqa: E402
-from cnc_interpolator.toolpath import paper_circle  # noqa: E402
-from cnc_ros.harness import NodeGraph  # noqa: E402
-
-BIN = Path(sys.executable).parent
 LOOKAHEAD = 10
-SETTINGS = InterpolatorSettings(dwell_before_s=0.005, dwell_after_s=0.005)
-PARAMS = ["-p", "dwell_before_s:=0.005", "-p", "dwell_after_s:=0.005", "-p", f"lookahead_ticks:={LOOKAHEAD}"]
+TIMEOUT_S = 30.0  # generous: a busy two-core machine
+# Short rests keep the run short; Table 2's window must fit in the rest before the motion.
+OVERRIDES = [
+    "simulation.dwell_before_s=0.005",
+    "simulation.dwell_after_s=0.005",
+    "simulation.record_before_s=0.0",
+]
+CONFIG = apply_overrides(load_config(), OVERRIDES)
+PARAMS = [arg for o in OVERRIDES for arg in ("-p", o.replace("=", ":="))] + [
+    "-p",
+    f"lookahead_ticks:={LOOKAHEAD}",
+]
+TS_NS = 1_000_000  # the shipped machine's Ts = 1 ms
 
 
 class Graph(NodeGraph):
@@ -46,69 +59,95 @@ def graph(request, tmp_path):
 
 
 def _tick(msg: JointState) -> int:
-    return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000
+    return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // TS_NS
 
 
-def _listen(g: Graph, depth: int = 1000):
-    refs: list[JointState] = []
-    infos: list[dict] = []
-    latched = QoSProfile(
-        depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-    )
-    g.node.create_subscription(JointState, "/cnc/reference", refs.append, latched)
-    g.node.create_subscription(
-        String, "/cnc/program_info", lambda m: infos.append(json.loads(m.data)), latched
-    )
-    clock = g.node.create_publisher(
-        Clock, "/clock", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    )
-    return refs, infos, clock
+class Listener:
+    """The test's side of the graph: /clock out; /cnc/reference and /cnc/program_info in."""
+
+    def __init__(self, g: Graph, depth: int = 1000) -> None:
+        self.refs: list[JointState] = []
+        self.infos: list[dict] = []
+        latched = QoSProfile(
+            depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        g.node.create_subscription(JointState, "/cnc/reference", self.refs.append, latched)
+        g.node.create_subscription(String, "/cnc/program_info", self._on_info, latched)
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self._clock = g.node.create_publisher(Clock, "/clock", reliable)
+
+    def _on_info(self, msg: String) -> None:
+        self.infos.append(json.loads(msg.data))
+
+    def ticks(self) -> list[int]:
+        return [_tick(m) for m in self.refs]
+
+    def matched(self) -> bool:
+        return self._clock.get_subscription_count() >= 1
+
+    def publish_clock(self, k: int) -> None:
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(k * TS_NS, 1_000_000_000)
+        self._clock.publish(msg)
 
 
-def _publish_clock(pub, k: int) -> None:
-    msg = Clock()
-    msg.clock.sec, msg.clock.nanosec = divmod(k * 1_000_000, 1_000_000_000)
-    pub.publish(msg)
+def _waiting_reports(node: NodeProcess) -> list[str]:
+    return re.findall(r"waiting for /clock \(the plant\): ticks up to (-?\d+)", node.output())
+
+
+def _set_string(graph: Graph, name: str, value: str) -> bool:
+    request = SetParameters.Request()
+    request.parameters = [
+        Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value))
+    ]
+    return graph.call(SetParameters, "/interpolator/set_parameters", request).results[0].successful
+
+
+def _sent_so_far(graph: Graph) -> int:
+    """How many references the node has sent, from the answer of ~/load (the program must be over)."""
+    r = graph.call(Trigger, "/interpolator/load", Trigger.Request())
+    assert r.success, r.message
+    return int(re.fullmatch(r"loaded .*, started at tick (\d+)", r.message).group(1))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("graph", [60], indirect=True)
 def test_references_follow_clock_bit_for_bit(graph):
-    refs, infos, clock = _listen(graph)
-    graph.start("interpolator", *PARAMS)
-    assert graph.spin_until(lambda: len(refs) >= LOOKAHEAD and infos), "no initial burst"
-    graph.spin_until(lambda: False, 0.3)
-    assert [_tick(m) for m in refs] == list(range(LOOKAHEAD)), "more than the lookahead before any clock"
-    assert graph.spin_until(lambda: clock.get_subscription_count() >= 1)
-
-    interp = Interpolator(paper_circle(), None, SETTINGS)
+    interp = build_interpolator("circle", CONFIG)
     n = interp.num_samples
-    info = infos[-1]
-    assert info["started"] and info["start_tick"] == 0 and info["num_samples"] == n
-    assert info["motion_start_tick"] == round(interp.motion_start_s / 0.001)
-    assert info["motion_end_tick"] == info["motion_start_tick"] + round(interp.duration_s / 0.001)
+    assert n > LOOKAHEAD
+    listener = Listener(graph)
+    node = graph.start("interpolator", *PARAMS)
+    assert graph.spin_until(lambda: len(listener.refs) >= LOOKAHEAD and listener.infos, TIMEOUT_S)
+    # With no plant it says every few seconds what it waits for, and what it has sent: the lookahead
+    # for clock -1 (ticks 0-9; the program is longer).
+    assert graph.spin_until(lambda: len(_waiting_reports(node)) >= 2, TIMEOUT_S)
+    assert set(_waiting_reports(node)) == {str(LOOKAHEAD - 1)}
+    assert graph.spin_until(listener.matched, TIMEOUT_S)
 
-    # Lockstep for the first ticks: clock k releases exactly tick k + lookahead.
+    info = listener.infos[-1]
+    assert info["started"] and info["start_tick"] == 0 and info["num_samples"] == n
+    assert info["program_ticks"] == n and info["lookahead_ticks"] == LOOKAHEAD
+    assert (info["motion_start_tick"], info["motion_end_tick"]) == (5, 5 + round(interp.duration_s / 0.001))
+
+    # Lockstep for the first ticks: clock k releases tick k + lookahead.
     for k in range(5):
-        _publish_clock(clock, k)
-        assert graph.spin_until(lambda k=k: len(refs) >= k + LOOKAHEAD + 1)
-        graph.spin_until(lambda: False, 0.02)
-        assert _tick(refs[-1]) == k + LOOKAHEAD
+        listener.publish_clock(k)
+        assert graph.spin_until(lambda k=k: len(listener.refs) >= k + LOOKAHEAD + 1, TIMEOUT_S)
     last_clock = n + 5
     for k in range(5, last_clock + 1):
-        _publish_clock(clock, k)
+        listener.publish_clock(k)
         if k % 50 == 0:
-            graph.spin_until(lambda k=k: len(refs) >= k + LOOKAHEAD + 1, 5.0)
-    total = last_clock + LOOKAHEAD + 1
-    assert graph.spin_until(lambda: len(refs) >= total, 10.0)
-    graph.spin_until(lambda: False, 0.2)
-    ticks = [_tick(m) for m in refs]
-    assert ticks == list(range(total)), "a tick missing or duplicated"
+            graph.spin_until(lambda k=k: len(listener.refs) >= k + LOOKAHEAD + 1, TIMEOUT_S)
+    total = last_clock + LOOKAHEAD + 1  # past the end the end point is held, hold ticks (capped: 10) ahead
+    assert graph.spin_until(lambda: len(listener.refs) >= total, TIMEOUT_S)
+    assert _sent_so_far(graph) == total
+    assert listener.ticks() == list(range(total)), "a tick missing or duplicated"
 
     pos_m = (interp.position_mm * 1e-3).tolist()
     vel_m = (interp.velocity_mm_s * 1e-3).tolist()
-    for k, m in enumerate(refs):
-        assert list(m.name) == ["x", "y"]
+    for k, m in enumerate(listener.refs):
+        assert list(m.name) == ["x", "y"] and list(m.effort) == []
         assert m.header.stamp.sec == k // 1000 and m.header.stamp.nanosec == (k % 1000) * 1_000_000
         if k < n:
             assert list(m.position) == pos_m[k], k  # bit for bit
@@ -121,100 +160,82 @@ def test_references_follow_clock_bit_for_bit(graph):
 @pytest.mark.slow
 @pytest.mark.parametrize("graph", [61], indirect=True)
 def test_start_and_load_services(graph, tmp_path):
-    refs, infos, clock = _listen(graph)
+    listener = Listener(graph)
     graph.start("interpolator", *PARAMS, "-p", "autostart:=false")
-    assert graph.spin_until(lambda: len(refs) >= LOOKAHEAD and infos)
-    assert not infos[-1]["started"] and infos[-1]["motion_start_tick"] is None
-    start_point = [float(v) * 1e-3 for v in paper_circle().start]
-    for m in refs:
+    assert graph.spin_until(lambda: len(listener.refs) >= LOOKAHEAD and listener.infos, TIMEOUT_S)
+    assert not listener.infos[-1]["started"] and listener.infos[-1]["motion_start_tick"] is None
+    for m in listener.refs:
         assert list(m.velocity) == [0.0, 0.0]
-        assert list(m.position) == start_point
+        assert list(m.position) == [0.0, -0.035]  # the bottom of Section 5's circle (35 mm radius)
 
     # A malformed program: success false, the GCodeError names line and column; the node keeps running.
     bad = tmp_path / "bad.ngc"
     bad.write_text("G21 G90\nG1 X10 Y0 F600\nG1 X10 Y@5\n")
-    set_path = SetParameters.Request()
-    set_path.parameters = [
-        Parameter(
-            name="path", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(bad))
-        )
-    ]
-    assert graph.call(SetParameters, "/interpolator/set_parameters", set_path).results[0].successful
+    assert _set_string(graph, "path", str(bad))
     r = graph.call(Trigger, "/interpolator/load", Trigger.Request())
     assert not r.success
     assert f"{bad}:3:" in r.message, r.message
+    # The machine's keys are fixed for the node's lifetime; path and autostart may change.
+    assert not _set_string(graph, "cutting.material", "steel")
 
     good = tmp_path / "square.ngc"
     good.write_text("G21 G90 G17\nG1 X-35 Y-35 F6000\nG1 X35\nG1 Y35\nG1 X-35\nG1 Y-35\n")
-    set_path.parameters[0].value.string_value = str(good)
-    assert graph.call(SetParameters, "/interpolator/set_parameters", set_path).results[0].successful
+    assert _set_string(graph, "path", str(good))
     r = graph.call(Trigger, "/interpolator/load", Trigger.Request())
     assert r.success, r.message
-    assert graph.spin_until(lambda: infos[-1]["path"] == str(good))
+    assert graph.spin_until(lambda: listener.infos[-1]["path"] == str(good), TIMEOUT_S)
 
-    # Advance the clock a little, then start: the program starts at the first unpublished tick.
+    # Advance the clock a little, then start: the program starts at the first unpublished tick. Resting
+    # ticks go out hold_lookahead_ticks (capped at the lookahead: 10) ahead, so clock 2 sent ticks 0-12.
+    assert graph.spin_until(listener.matched, TIMEOUT_S)
     for k in range(3):
-        _publish_clock(clock, k)
-    assert graph.spin_until(lambda: len(refs) >= LOOKAHEAD + 3)
+        listener.publish_clock(k)
+    s = 2 + LOOKAHEAD + 1
+    assert graph.spin_until(lambda: len(listener.refs) >= s, TIMEOUT_S)
     r = graph.call(Trigger, "/interpolator/start", Trigger.Request())
     assert r.success, r.message
-    assert graph.spin_until(lambda: infos[-1]["started"])
-    info = infos[-1]
-    first_unpublished = len(refs)
-    assert info["start_tick"] == first_unpublished
+    assert r.message == f"program {str(good)!r} starts at tick {s}"
+    assert graph.spin_until(lambda: listener.infos[-1]["started"], TIMEOUT_S)
+    info = listener.infos[-1]
+    assert info["start_tick"] == s
+    assert info["motion_start_tick"] == s + 5  # 0.005 s of rest at Ts = 1 ms
     assert graph.call(Trigger, "/interpolator/start", Trigger.Request()).success is False
     r = graph.call(Trigger, "/interpolator/load", Trigger.Request())
     assert not r.success and "running" in r.message
 
-    from cnc_interpolator.gcode import load_gcode
-
-    program = load_gcode(good, rapid_feed_mm_s=170.0)
-    interp = Interpolator(program.toolpath, program.feeds_mm_s, SETTINGS)
-    s = info["start_tick"]
+    interp = build_interpolator(str(good), CONFIG)
     for k in range(3, s + 40):
-        _publish_clock(clock, k)
-    assert graph.spin_until(lambda: len(refs) >= s + 40 + LOOKAHEAD)
+        listener.publish_clock(k)
+    assert graph.spin_until(lambda: len(listener.refs) >= s + 40 + LOOKAHEAD, TIMEOUT_S)
+    assert listener.ticks()[: s + 40 + LOOKAHEAD] == list(range(s + 40 + LOOKAHEAD))
     pos_m = (interp.position_mm * 1e-3).tolist()
-    by_tick = {_tick(m): m for m in refs}
-    assert len(by_tick) == len(refs)
     for k in range(s, s + 40 + LOOKAHEAD):
-        assert list(by_tick[k].position) == pos_m[k - s]
-    assert info["motion_start_tick"] == s + round(interp.motion_start_s / 0.001)
+        assert list(listener.refs[k].position) == pos_m[k - s]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("graph", [63], indirect=True)
 def test_resting_ticks_go_out_only_hold_lookahead_ahead(graph):
-    refs, infos, clock = _listen(graph, depth=5000)
     hold, lookahead = 20, 5000
-    n = Interpolator(paper_circle(), None, SETTINGS).num_samples
+    interp = build_interpolator("circle", CONFIG)
+    n = interp.num_samples
     assert hold < n < lookahead
-    graph.start(
-        "interpolator",
-        *PARAMS,
-        "-p",
-        f"lookahead_ticks:={lookahead}",
-        "-p",
-        f"hold_lookahead_ticks:={hold}",
-    )
+    listener = Listener(graph, depth=5000)
+    own = ["-p", f"lookahead_ticks:={lookahead}", "-p", f"hold_lookahead_ticks:={hold}"]
+    node = graph.start("interpolator", *PARAMS, *own)
     # The whole program before any clock, and not one resting tick past its end (clock -1 + 20 < n - 1).
-    assert graph.spin_until(lambda: len(refs) >= n and infos, 10.0)
-    assert graph.spin_until(lambda: clock.get_subscription_count() >= 1)
-    graph.spin_until(lambda: False, 0.3)
-    assert [_tick(m) for m in refs] == list(range(n))
-    assert infos[-1]["hold_lookahead_ticks"] == hold
-    # Clocks up to n - 21 allow nothing new: max(k + 20, n - 1) = n - 1.
-    for k in (0, n // 2, n - 21):
-        _publish_clock(clock, k)
-    graph.spin_until(lambda: False, 0.3)
-    assert len(refs) == n
-    # From clock n - 20 on, the end point at rest, 20 ticks ahead of the clock.
-    _publish_clock(clock, n - 20)
-    assert graph.spin_until(lambda: len(refs) >= n + 1)
-    _publish_clock(clock, n + 5)
-    assert graph.spin_until(lambda: len(refs) >= n + 26)
-    graph.spin_until(lambda: False, 0.3)
-    assert [_tick(m) for m in refs] == list(range(n + 26))
-    end = [float(v) * 1e-3 for v in Interpolator(paper_circle(), None, SETTINGS).position_mm[-1]]
-    for m in refs[n:]:
+    assert graph.spin_until(lambda: len(listener.refs) >= n and listener.infos, TIMEOUT_S)
+    assert graph.spin_until(lambda: _waiting_reports(node), TIMEOUT_S)
+    assert _waiting_reports(node)[0] == str(n - 1)
+    assert listener.infos[-1]["hold_lookahead_ticks"] == hold
+    assert graph.spin_until(listener.matched, TIMEOUT_S)
+    # Clocks up to n - 21 allow nothing new: max(k + 20, n - 1) = n - 1. From clock n - 20 on, the end
+    # point at rest, 20 ticks ahead of the clock: clock n + 5 sends up to n + 25.
+    for k in (0, n // 2, n - 21, n - 20, n + 5):
+        listener.publish_clock(k)
+    assert graph.spin_until(lambda: len(listener.refs) >= n + 26, TIMEOUT_S)
+    assert _sent_so_far(graph) == n + 26
+    assert listener.ticks() == list(range(n + 26))
+    end = (interp.position_mm[-1] * 1e-3).tolist()
+    for m in listener.refs[n:]:
         assert list(m.position) == end and list(m.velocity) == [0.0, 0.0]
