@@ -76,7 +76,23 @@ def test_desired_poles_and_characteristic_polynomial_eqs_7_to_9(designs):
     assert max(p, key=lambda z: z.imag) == pytest.approx(paper.DISCRETE_CONTROL_POLE, abs=5e-7)
     s = cmath.log(max(p, key=lambda z: z.imag)) / Ts
     assert s == pytest.approx(paper.CONTINUOUS_CONTROL_POLE, abs=0.005)
-    np.testing.assert_allclose(np.poly(p).real, paper.CHARACTERISTIC_POLYNOMIAL, atol=5e-7)
+    from axis_servo.pole_placement import characteristic_polynomial
+
+    np.testing.assert_allclose(characteristic_polynomial(p), paper.CHARACTERISTIC_POLYNOMIAL, atol=5e-7)
+
+
+def test_kalman_measurement_variances_are_one_quantisation_step(designs):
+    """Section 4: Rx~ and Ru~ of Eq. 4 are q²/12 of one encoder count and one DAC step."""
+    config = load_config()
+    x = config.axis("x")
+    encoder_step_mm = x["screw_pitch_mm"] / x["encoder_counts_per_rev"]
+    dac_step_v = 2 * x["dac_range_v"] / 2 ** x["dac_bits"]
+    assert encoder_step_mm * 1e3 == pytest.approx(paper.ENCODER_COUNT_UM, abs=5e-4)
+    assert encoder_step_mm**2 / 12 == pytest.approx(paper.ENCODER_VARIANCE_MM2, rel=1e-4)
+    assert dac_step_v**2 / 12 == pytest.approx(paper.DAC_VARIANCE_V2, rel=1e-4)
+    kalman = config.controller["kalman"]
+    assert kalman["encoder_noise_variance_mm2"] == paper.ENCODER_VARIANCE_MM2
+    assert kalman["dac_noise_variance_v2"] == paper.DAC_VARIANCE_V2
 
 
 @pytest.mark.parametrize("axis", AXES)

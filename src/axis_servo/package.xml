@@ -3,7 +3,7 @@
 <package format="3">
   <name>axis_servo</name>
   <version>0.1.0</version>
-  <description>Axis servo design and runtime after Erkorkmaz & Altintas (2001): Kalman estimator, pole placement, disturbance cancellation, ZPETC, friction feedforward.</description>
+  <description>Axis servo design and runtime after Erkorkmaz &amp; Altintas (2001): Kalman estimator, pole placement, disturbance cancellation, ZPETC, friction feedforward.</description>
   <maintainer email="maintainers@cnc-feed-drive-emulator.invalid">CNC feed-drive emulator maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -27,15 +27,6 @@ class ZeroPoleGain:
     poles: np.ndarray
     gain: float
 
-    def to_transfer_function(self, sample_period_s: float) -> control.TransferFunction:
-        num = (
-            self.gain * np.real_if_close(np.poly(self.zeros)).real
-            if len(self.zeros)
-            else np.array([self.gain])
-        )
-        den = np.real_if_close(np.poly(self.poles)).real if len(self.poles) else np.array([1.0])
-        return control.tf(num, den, sample_period_s)
-
 
 def feedback_row(feedback_gain: np.ndarray, disturbance_cancellation: bool) -> np.ndarray:
     """K (1×3) of Eq. 17: [Kc, -1] with disturbance cancellation, [Kc, 0] without."""

@@ -34,8 +34,6 @@ class KalmanDesign:
     ----------
     kalman_gain
         Kobs (3×2), filter form.
-    prior_covariance, posterior_covariance
-        P(k|k-1) and P(k|k) at convergence.
     iterations
         Steps the iteration took to converge.
     observer_poles
@@ -43,8 +41,6 @@ class KalmanDesign:
     """
 
     kalman_gain: np.ndarray
-    prior_covariance: np.ndarray
-    posterior_covariance: np.ndarray
     iterations: int
     observer_poles: np.ndarray
 
@@ -95,8 +91,6 @@ def steady_state_kalman_gain(
             poles = np.linalg.eigvals((identity - gain @ C) @ A)
             return KalmanDesign(
                 kalman_gain=gain,
-                prior_covariance=prior,
-                posterior_covariance=P,
                 iterations=k,
                 observer_poles=sort_poles(poles),
             )
