@@ -12,39 +12,25 @@ Nothing here imports rclpy.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from axis_servo.build import axis_controller, design_for_axis
 from axis_servo.design import ServoDesign
 from cnc_core.config import MachineConfig
+from cnc_core.plan import ProgramPlan
 from cnc_core.strategy import ControlStrategy
-from cnc_interpolator.build import interpolator_settings
-from cnc_interpolator.gcode import load_gcode
-from cnc_interpolator.interpolator import Interpolator
-from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
+from cnc_interpolator.build import build_interpolator
+from cnc_interpolator.toolpath import Toolpath
 from contour_monitor.analysis import errors_and_metrics
 from drive_plant_sim.build import drive_plant
 
-#: Built-in paths of Section 5.
-BUILTIN_PATHS = {"circle": paper_circle, "diamond": paper_diamond}
-
-#: Axes that carry the XY toolpath, in this order.
-PATH_AXES = ("x", "y")
+from .plan import PATH_AXES, plan_program
 
 
 def _through_si(value_mm: float) -> float:
     """A length as the node graph sees it after publishing it in metres: mm -> m -> mm."""
     return (value_mm * 1e-3) * 1e3
-
-
-def load_path(spec: str, config: MachineConfig) -> tuple[Toolpath, tuple[float, ...] | None]:
-    """A built-in path name or a G-code file; returns the toolpath and the programmed feeds (mm/s)."""
-    if spec in BUILTIN_PATHS:
-        return BUILTIN_PATHS[spec](), None
-    program = load_gcode(Path(spec), rapid_feed_mm_s=config.trajectory["feed_mm_s"])
-    return program.toolpath, program.feeds_mm_s
 
 
 @dataclass
@@ -98,6 +84,69 @@ class RunResult:
         }
 
 
+@dataclass(frozen=True)
+class RunSetup:
+    """What the report of a run needs beside its signals: the machine, the plan, the toolpath, the seed
+    and whether it cut. The engine and the graph runner evaluate their runs through it."""
+
+    config: MachineConfig
+    plan: ProgramPlan
+    toolpath: Toolpath
+    seed: int
+    cutting: bool
+
+    def evaluate(self, time_s, ref, fb_x, fb_w, true_x, true_w, dist, cmd, est) -> RunResult:
+        """Metrics of a run from its per-tick signals (ticks × axes arrays; positions in mm).
+
+        :meth:`Engine.run` calls it on what the engine computed; `cnc run` calls it on what a recording
+        of the node graph holds, so that both report through the same code
+        (:func:`contour_monitor.analysis.errors_and_metrics`).
+        """
+        Ts = self.config.sample_period_s
+        plan = self.plan
+        d, start, end = plan.delay_steps, plan.motion_start_tick, plan.motion_end_tick
+        metrics, e_contour, e_contour_true, e_tracking = errors_and_metrics(
+            self.toolpath,
+            ref,
+            fb_x,
+            true_x,
+            d,
+            start,
+            end,
+            record_before_ticks=round(self.config.simulation["record_before_s"] / Ts),
+            axes=plan.axes,
+        )
+        record = RunRecord(
+            time_s=time_s,
+            reference_mm=ref,
+            feedback_position_mm=fb_x,
+            feedback_velocity_rad_s=fb_w,
+            true_position_mm=true_x,
+            true_velocity_rad_s=true_w,
+            disturbance_torque_nm=dist,
+            command_v=cmd,
+            estimate=est,
+            contour_error_mm=e_contour,
+            contour_error_true_mm=e_contour_true,
+            tracking_error_mm=e_tracking,
+        )
+        return RunResult(
+            path=plan.path,
+            strategy=plan.strategy,
+            seed=self.seed,
+            cutting=self.cutting,
+            axes=plan.axes,
+            ticks=len(time_s),
+            sample_period_s=Ts,
+            motion_start_tick=start,
+            motion_end_tick=end,
+            delay_steps=d,
+            toolpath=self.toolpath,
+            record=record,
+            metrics=metrics,
+        )
+
+
 class Engine:
     """Interpolator, per-axis servos and the plant of one machine, stepped in one process.
 
@@ -108,7 +157,7 @@ class Engine:
     path
         ``"circle"``, ``"diamond"`` or a G-code file.
     strategy
-        One of :data:`axis_servo.controller.STRATEGY_NAMES`.
+        One of :data:`cnc_core.strategy.STRATEGY_NAMES`.
     seed
         Seed of the plant's single random generator.
     cutting
@@ -126,43 +175,27 @@ class Engine:
         cutting: bool = False,
         designs: dict[str, ServoDesign] | None = None,
     ) -> None:
-        missing = [a for a in PATH_AXES if a not in config.axis_names]
-        if missing:
-            raise ValueError(
-                f"the configuration has no axis {missing[0]!r}; an XY toolpath needs axes x and y"
-            )
         self.config = config
-        self.path_name = path
         self.strategy = ControlStrategy.from_name(strategy)
-        self.strategy_name = strategy
-        self.seed = seed
-        self.cutting = cutting
         self.axes = PATH_AXES
-        self.toolpath, feeds = load_path(path, config)
-        self.interpolator = Interpolator(self.toolpath, feeds, interpolator_settings(config))
+        self.interpolator = build_interpolator(path, config)
+        self.toolpath = self.interpolator.toolpath
         self.designs = designs or {a: design_for_axis(config, a) for a in self.axes}
+        self.plan = plan_program(config, path, strategy, interpolator=self.interpolator, designs=self.designs)
+        self.setup = RunSetup(config, self.plan, self.toolpath, seed, cutting)
         self.controllers = {a: axis_controller(config, a, self.strategy, self.designs[a]) for a in self.axes}
         self.plant = drive_plant(config, self.axes, seed, cutting)
-        start = self.interpolator.position_mm[0]
-        offset = config.simulation["initial_offset_mm"]
-        # The table starts short of the start point, as a previous positioning move would leave it.
-        # The plant node gets that position in metres, and each servo resets to the first reference it hears.
-        self.plant.set_positions_mm(
-            {a: _through_si(float(start[i]) - offset) for i, a in enumerate(self.axes)}
-        )
-        for i, a in enumerate(self.axes):
-            self.controllers[a].reset(_through_si(float(start[i])))
-
-    @property
-    def delay_steps(self) -> int:
-        """The ZPETC's causal delay, equal on every axis."""
-        return max(c.delay_steps for c in self.controllers.values())
+        # The table starts short of the start point, as a previous positioning move would leave it; the
+        # plant node gets the same position in metres, and each servo resets to the first reference.
+        initial_m = self.plan.initial_positions_m(config.simulation["initial_offset_mm"])
+        self.plant.set_positions_mm({a: x_m * 1e3 for a, x_m in zip(self.axes, initial_m, strict=True)})
+        for a, start_mm in zip(self.axes, self.plan.start_mm, strict=True):
+            self.controllers[a].reset(_through_si(start_mm))
 
     def run(self) -> RunResult:
         """Run the program from tick 0 to the end of the dwell after the motion."""
-        interp = self.interpolator
-        n = interp.num_samples
-        ref_rows = [[_through_si(float(v)) for v in row] for row in interp.position_mm]
+        n = self.plan.ticks
+        ref_rows = [[_through_si(float(v)) for v in row] for row in self.interpolator.position_mm]
         # Per-tick rows in plain lists: element-wise numpy stores cost more than the physics here.
         rows: list[tuple] = []
         append = rows.append
@@ -194,7 +227,7 @@ class Engine:
             step(commands)
         data = np.array(rows).reshape(n, len(self.axes), 9)
         time_s = np.arange(n) * self.config.sample_period_s
-        return self.evaluate(
+        return self.setup.evaluate(
             time_s,
             np.array(ref_rows),
             data[:, :, 0],
@@ -204,56 +237,4 @@ class Engine:
             data[:, :, 4],
             data[:, :, 5],
             data[:, :, 6:9],
-        )
-
-    def evaluate(self, time_s, ref, fb_x, fb_w, true_x, true_w, dist, cmd, est) -> RunResult:
-        """Metrics of a run from its per-tick signals (ticks × axes arrays; positions in mm).
-
-        :meth:`run` calls it on what the engine computed; `cnc run` calls it on what a recording of the
-        node graph holds, so that both report through the same code
-        (:func:`contour_monitor.analysis.errors_and_metrics`).
-        """
-        Ts = self.config.sample_period_s
-        d = self.delay_steps
-        start = round(self.interpolator.motion_start_s / Ts)
-        end = start + round(self.interpolator.duration_s / Ts)
-        metrics, e_contour, e_contour_true, e_tracking = errors_and_metrics(
-            self.toolpath,
-            ref,
-            fb_x,
-            true_x,
-            d,
-            start,
-            end,
-            record_before_ticks=round(self.config.simulation["record_before_s"] / Ts),
-            axes=self.axes,
-        )
-        record = RunRecord(
-            time_s=time_s,
-            reference_mm=ref,
-            feedback_position_mm=fb_x,
-            feedback_velocity_rad_s=fb_w,
-            true_position_mm=true_x,
-            true_velocity_rad_s=true_w,
-            disturbance_torque_nm=dist,
-            command_v=cmd,
-            estimate=est,
-            contour_error_mm=e_contour,
-            contour_error_true_mm=e_contour_true,
-            tracking_error_mm=e_tracking,
-        )
-        return RunResult(
-            path=self.path_name,
-            strategy=self.strategy_name,
-            seed=self.seed,
-            cutting=self.cutting,
-            axes=self.axes,
-            ticks=len(time_s),
-            sample_period_s=Ts,
-            motion_start_tick=start,
-            motion_end_tick=end,
-            delay_steps=d,
-            toolpath=self.toolpath,
-            record=record,
-            metrics=metrics,
         )

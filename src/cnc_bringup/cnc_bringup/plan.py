@@ -1,0 +1,58 @@
+"""The program plan of one run (:class:`cnc_core.plan.ProgramPlan`), computed by one function.
+
+:func:`plan_program` interpolates the program and designs the servos to learn the run's ticks, start
+point, motion window and ZPETC delay. The in-process engine, the graph runner and ``cnc params`` all
+call it, so that the plant node runs the ticks the engine runs and starts where the engine starts.
+Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from axis_servo.build import axis_controller, design_for_axis
+from axis_servo.design import ServoDesign
+from cnc_core.config import MachineConfig
+from cnc_core.plan import ProgramPlan
+from cnc_core.strategy import ControlStrategy
+from cnc_interpolator.build import build_interpolator
+from cnc_interpolator.interpolator import Interpolator
+
+__all__ = ["PATH_AXES", "plan_program"]
+
+#: Axes that carry the XY toolpath, in this order.
+PATH_AXES = ("x", "y")
+
+
+def plan_program(
+    config: MachineConfig,
+    path: str,
+    strategy: str,
+    *,
+    interpolator: Interpolator | None = None,
+    designs: Mapping[str, ServoDesign] | None = None,
+) -> ProgramPlan:
+    """The plan of running ``path`` with ``strategy`` (a Table 2 name) on ``config``'s machine.
+
+    ``interpolator`` and ``designs`` are the program and the servo designs when the caller has built
+    them already (the engine); they are built here otherwise. Raises
+    :class:`~cnc_core.config.ConfigError` when the machine lacks an axis of the path,
+    :class:`~cnc_interpolator.gcode.GCodeError` for a malformed program and ``OSError`` for an
+    unreadable one.
+    """
+    interp = interpolator if interpolator is not None else build_interpolator(path, config)
+    designs = designs if designs is not None else {a: design_for_axis(config, a) for a in PATH_AXES}
+    flags = ControlStrategy.from_name(strategy)
+    # The rule of which strategies delay the reference is the controller's (AxisController.delay_steps).
+    delay = max(axis_controller(config, a, flags, designs[a]).delay_steps for a in PATH_AXES)
+    return ProgramPlan(
+        path=path,
+        strategy=strategy,
+        axes=PATH_AXES,
+        sample_period_s=config.sample_period_s,
+        ticks=interp.num_samples,
+        start_mm=tuple(float(v) for v in interp.position_mm[0]),
+        motion_start_tick=interp.motion_start_tick,
+        motion_end_tick=interp.motion_end_tick,
+        delay_steps=delay,
+    )
