@@ -11,14 +11,32 @@ import signal
 import sys
 from pathlib import Path
 
-from cnc_core.config import ConfigError, load_config
+from cnc_core.config import ConfigError, MachineConfig, apply_overrides, load_config
 from cnc_interpolator.gcode import GCodeError
+
+
+def _add_config(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        dest="overrides",
+        metavar="KEY=VALUE",
+        help="override one configuration key by its dotted name (repeatable), "
+        "e.g. axes.x.friction_compensation_alpha=0.5",
+    )
+
+
+def _config(args: argparse.Namespace) -> MachineConfig:
+    """The configuration of ``--config`` with every ``--set`` applied, checked as a file is."""
+    return apply_overrides(load_config(args.config), args.overrides)
 
 
 def _add_design(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("design", help="servo design of one axis (Sections 2-3 of the paper)")
     p.add_argument("--axis", required=True, help="axis name from the configuration (x or y)")
-    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+    _add_config(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the report")
     p.add_argument(
         "--plot", type=Path, default=None, metavar="DIR", help="write the Bode plots of Fig. 2 here"
@@ -31,7 +49,7 @@ def _run_design(args: argparse.Namespace) -> int:
 
     from .design_report import design_summary, format_report, write_bode_plots
 
-    config = load_config(args.config)
+    config = _config(args)
     design = design_for_axis(config, args.axis)
     summary = design_summary(design, args.axis)
     if args.json:
@@ -44,17 +62,21 @@ def _run_design(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_sim(sub: argparse._SubParsersAction) -> None:
+def _add_program(p: argparse.ArgumentParser) -> None:
     from cnc_core.strategy import STRATEGY_NAMES
 
-    p = sub.add_parser("sim", help="run a program through the in-process engine (no middleware)")
     p.add_argument("--path", default="circle", help="circle, diamond, or a G-code file (.ngc)")
     p.add_argument(
         "--strategy", default=None, choices=STRATEGY_NAMES, help="default: the configuration's switches"
     )
     p.add_argument("--cutting", action="store_true", help="apply the Section 5.2 milling force")
     p.add_argument("--seed", type=int, default=0, help="seed of the plant's random generator")
-    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+
+
+def _add_sim(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="run a program through the in-process engine (no middleware)")
+    _add_program(p)
+    _add_config(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write the run's figures here")
     p.set_defaults(run=_run_sim)
@@ -73,7 +95,7 @@ def _run_sim(args: argparse.Namespace) -> int:
     from .engine import Engine
     from .reports import format_run
 
-    config = load_config(args.config)
+    config = _config(args)
     engine = Engine(
         config, args.path, _strategy_or_default(args, config), seed=args.seed, cutting=args.cutting
     )
@@ -91,7 +113,7 @@ def _run_sim(args: argparse.Namespace) -> int:
 def _add_compare(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="every row of Table 2, emulated, beside the paper's measurements")
     p.add_argument("--seeds", type=int, default=5, help="runs per row (seeds 0..N-1); medians are reported")
-    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+    _add_config(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write every run's figures here")
     p.set_defaults(run=_run_compare)
@@ -100,7 +122,7 @@ def _add_compare(sub: argparse._SubParsersAction) -> None:
 def _run_compare(args: argparse.Namespace) -> int:
     from .reports import compare_table2, format_comparison
 
-    config = load_config(args.config)
+    config = _config(args)
     if args.seeds < 1:
         print("cnc compare: --seeds must be at least 1", file=sys.stderr)
         return 2
@@ -118,22 +140,15 @@ def _run_compare(args: argparse.Namespace) -> int:
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
-    from cnc_core.strategy import STRATEGY_NAMES
-
     p = sub.add_parser("run", help="run a program through the ROS 2 node graph, one process per node")
-    p.add_argument("--path", default="circle", help="circle, diamond, or a G-code file (.ngc)")
-    p.add_argument(
-        "--strategy", default=None, choices=STRATEGY_NAMES, help="default: the configuration's switches"
-    )
-    p.add_argument("--cutting", action="store_true", help="apply the Section 5.2 milling force")
-    p.add_argument("--seed", type=int, default=0, help="seed of the plant's random generator")
+    _add_program(p)
     p.add_argument(
         "--record", type=Path, default=None, metavar="FILE.mcap", help="keep the MCAP recording here"
     )
     p.add_argument(
         "--clock", choices=("lockstep", "wall"), default="lockstep", help="lockstep (default) or 1 kHz wall"
     )
-    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
+    _add_config(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(run=_run_graph)
@@ -143,7 +158,7 @@ def _run_graph(args: argparse.Namespace) -> int:
     from .graph import GraphError, GraphRunner
     from .reports import format_run
 
-    config = load_config(args.config)
+    config = _config(args)
     if args.record is not None and args.record.exists():
         print(f"cnc run: {args.record} exists; refusing to overwrite a recording", file=sys.stderr)
         return 2
@@ -168,20 +183,30 @@ def _run_graph(args: argparse.Namespace) -> int:
 
 def _add_params(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("params", help="write the nodes' ROS parameter file generated from the configuration")
-    p.add_argument("--config", type=Path, default=None, help="machine configuration YAML (default: shipped)")
-    p.add_argument("--path", default="circle", help="program the interpolator and monitor are set up for")
+    _add_program(p)
+    p.add_argument(
+        "--clock", choices=("lockstep", "wall"), default="lockstep", help="lockstep (default) or 1 kHz wall"
+    )
+    p.add_argument(
+        "--record",
+        default=None,
+        metavar="FILE.mcap",
+        help="the recorder's output (default: <path>.mcap in the recorder's working directory)",
+    )
+    _add_config(p)
     p.add_argument("--output", type=Path, default=None, help="file to write (default: stdout)")
     p.set_defaults(run=_run_params)
 
 
 def _run_params(args: argparse.Namespace) -> int:
-    from .engine import Engine
-    from .node_parameters import node_parameters, parameter_file_text
+    from .node_parameters import RunOptions, parameter_file_text
+    from .plan import plan_program
 
-    config = load_config(args.config)
-    start = Engine(config, args.path, config.default_strategy().name).interpolator.position_mm[0]
-    params = node_parameters(config, path=args.path, start_mm=(float(start[0]), float(start[1])))
-    text = parameter_file_text(params)
+    config = _config(args)
+    plan = plan_program(config, args.path, _strategy_or_default(args, config))
+    record = args.record if args.record is not None else f"{Path(args.path).stem}.mcap"
+    run = RunOptions(seed=args.seed, cutting=args.cutting, clock_mode=args.clock, record=record)
+    text = parameter_file_text(config, plan, run)
     if args.output is None:
         sys.stdout.write(text)
     else:
@@ -202,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _terminate(signum, frame):  # SIGTERM ends a run as Ctrl-C does: processes are stopped on the way out
+def _terminate(_signum, _frame):  # SIGTERM ends a run as Ctrl-C does: processes are stopped on the way out
     raise KeyboardInterrupt
 
 

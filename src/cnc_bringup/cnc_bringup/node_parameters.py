@@ -1,126 +1,120 @@
-"""The nodes' ROS parameters, derived from one machine configuration.
+"""The nodes' ROS parameter file, from the one schema and one program plan.
 
-machine.yaml is the single source of the machine's numbers. `cnc run` writes a ROS 2 parameter file
-from it for each run; `config/nodes.yaml` is the same file for the shipped configuration and the circle,
-for `ros2 run ... --params-file` and the launch file (a test keeps it equal to what this module
-generates). Nothing here imports rclpy.
+Every node declares every machine key (:func:`cnc_core.config.flatten`'s dotted names) and its own run
+parameters (:data:`cnc_core.parameters.RUN_PARAMETERS`). The file has one ``/**`` section with the
+machine, read alike by every node, and one section per node with that node's run parameters: the
+schema's default unless the plan or the run sets it (the plant's ``ticks`` and start, the monitor's
+``delay_steps``, ...). The strategy travels as the machine's three ``controller.*`` switches.
+
+`cnc run` writes such a file for each run; `config/nodes.yaml` is the one for the shipped machine and
+the circle (`cnc params`), for nodes started by hand with ``--params-file`` (a test keeps it equal to
+what this module generates). Nothing here imports rclpy.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from cnc_core.config import MachineConfig
+from cnc_core.config import ConfigError, MachineConfig, flatten
+from cnc_core.parameters import RUN_PARAMETERS
+from cnc_core.plan import ProgramPlan
 from cnc_core.strategy import ControlStrategy
 
-#: Header of the generated parameter file.
-HEADER = (
-    "# ROS 2 parameters of the node graph, generated from machine.yaml by\n"
-    "# `cnc params` (cnc_bringup/node_parameters.py). Do not edit: edit machine.yaml and regenerate.\n"
-)
+__all__ = [
+    "RunOptions",
+    "node_parameters",
+    "parameter_file_text",
+    "servo_namespace",
+    "servo_node_name",
+    "write_parameter_file",
+]
 
 
-def _flatten(mapping: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+@dataclass(frozen=True)
+class RunOptions:
+    """What a run sets beside the plan: the plant's seed, load and clock, and the recording."""
+
+    seed: int = 0
+    cutting: bool = False
+    clock_mode: str = "lockstep"
+    record: str = "circle.mcap"
+
+
+def servo_namespace(axis: str) -> str:
+    """The namespace the servo of ``axis`` runs in (``-r __ns:=/axis_x``)."""
+    return f"/axis_{axis}"
+
+
+def servo_node_name(axis: str) -> str:
+    """The fully qualified name of the servo of ``axis`` (node name ``servo`` in its namespace)."""
+    return f"{servo_namespace(axis)}/servo"
+
+
+def _machine(config: MachineConfig, plan: ProgramPlan) -> dict[str, Any]:
+    if tuple(config.axis_names) != plan.axes:
+        raise ConfigError(
+            config.path,
+            None,
+            "axes",
+            f"the node graph runs exactly the program's axes {', '.join(plan.axes)}; "
+            f"the configuration has {', '.join(config.axis_names)}",
+        )
+    values = flatten(config)
+    flags = ControlStrategy.from_name(plan.strategy)
+    values["controller.disturbance_cancellation"] = flags.disturbance_cancellation
+    values["controller.zpetc"] = flags.zpetc
+    values["controller.friction_feedforward"] = flags.friction_feedforward
+    return values
+
+
+def _section(kind: str, given: dict[str, Any]) -> dict[str, Any]:
+    """Every run parameter of ``kind``: the given value, else the schema's default, checked."""
+    fields = RUN_PARAMETERS[kind]
+    unknown = given.keys() - fields.keys()
+    if unknown:  # a programming error: the schema is the list of what a node takes
+        raise ValueError(f"{kind} has no run parameter {sorted(unknown)[0]!r}")
     out: dict[str, Any] = {}
-    for key, value in mapping.items():
-        if isinstance(value, dict):
-            out.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
+    for name, field in fields.items():
+        value = given.get(name, field.default)
+        problem = field.check(value)
+        if problem:
+            raise ValueError(f"{kind}.{name}: {problem}")
+        # rcl cannot type an empty list in a parameter file; left out, the node's default (empty) holds.
+        if value != []:
+            out[name] = value
     return out
 
 
 def node_parameters(
-    config: MachineConfig,
-    *,
-    path: str = "circle",
-    strategy: str | None = None,
-    seed: int = 0,
-    cutting: bool = False,
-    ticks: int = 0,
-    start_mm: tuple[float, float] | None = None,
-    clock_mode: str = "lockstep",
-    wait_for_subscribers: int | None = None,
-    peer_timeout_s: float = 10.0,
-    delay_steps: int | None = None,
+    config: MachineConfig, plan: ProgramPlan, run: RunOptions | None = None
 ) -> dict[str, dict[str, dict[str, Any]]]:
-    """Parameter-file content (node -> ``ros__parameters``) for the graph running ``path``.
-
-    ``delay_steps`` is the ZPETC's causal delay the monitor aligns for (designed here when None).
-    ``start_mm`` is the program's start point; the plant places each axis ``initial_offset_mm`` short of
-    it, as the engine does. ``ticks`` is how long the plant runs (0: until shut down).
-    """
-    axes = config.axis_names
-    Ts = config.sample_period_s
-    sim, ctl, traj = config.simulation, config.controller, config.trajectory
-    strategy_flags = ControlStrategy.from_name(strategy) if strategy else config.default_strategy()
-    offset = sim["initial_offset_mm"]
-    plant: dict[str, Any] = {
-        "axes": list(axes),
-        "sample_period_s": Ts,
-        "seed": seed,
-        "ticks": ticks,
-        "clock_mode": clock_mode,
-        "cutting": cutting,
-        "plant_substeps": sim["plant_substeps"],
-        "peer_timeout_s": peer_timeout_s,
+    """Parameter-file content (node -> ``ros__parameters``) for the graph running ``plan``."""
+    run = run or RunOptions()
+    offset_mm = config.simulation["initial_offset_mm"]
+    sections = {
+        "plant": _section(
+            "plant",
+            {
+                "seed": run.seed,
+                "ticks": plan.ticks,
+                "clock_mode": run.clock_mode,
+                "cutting": run.cutting,
+                # The servos, the monitor and the recorder read /drive/feedback before tick 0.
+                "wait_for_subscribers": len(plan.axes) + 2,
+                "initial_positions_m": list(plan.initial_positions_m(offset_mm)),
+            },
+        ),
+        **{servo_node_name(a): _section("servo", {"axis": a}) for a in plan.axes},
+        "interpolator": _section("interpolator", {"path": plan.path}),
+        "monitor": _section("monitor", {"path": plan.path, "delay_steps": plan.delay_steps}),
+        "recorder": _section("recorder", {"output": run.record}),
     }
-    if wait_for_subscribers is not None:
-        plant["wait_for_subscribers"] = wait_for_subscribers
-    for i, a in enumerate(axes):
-        physical = {k: v for k, v in _flatten(config.axis(a)).items() if k != "friction_compensation_alpha"}
-        plant.update({f"{a}.{k}": v for k, v in physical.items()})
-        start = 0.0 if start_mm is None or i >= len(start_mm) else float(start_mm[i])
-        plant[f"{a}.initial_position_m"] = (start - offset) * 1e-3
-    plant.update({f"cutting.{k}": v for k, v in config.raw["cutting"].items()})
-
-    params: dict[str, dict[str, dict[str, Any]]] = {"plant": {"ros__parameters": plant}}
-    for a in axes:
-        axis = _flatten(config.axis(a))
-        servo = {
-            "axis": a,
-            **{k: v for k, v in axis.items() if k not in ("encoder_counts_per_rev", "current_limit_a")},
-            "sample_period_s": Ts,
-            "bandwidth_hz": ctl["bandwidth_hz"],
-            "damping_ratio": ctl["damping_ratio"],
-            **{f"kalman.{k}": v for k, v in ctl["kalman"].items()},
-            "zpetc_zero_damping_threshold": ctl["zpetc_zero_damping_threshold"],
-            "friction_deadband_rad_s": ctl["friction_deadband_rad_s"],
-            "disturbance_cancellation": strategy_flags.disturbance_cancellation,
-            "zpetc": strategy_flags.zpetc,
-            "friction_feedforward": strategy_flags.friction_feedforward,
-            "peer_timeout_s": peer_timeout_s,
-        }
-        servo.pop("tachometer_noise_variance_rad2_s2", None)
-        params[f"/axis_{a}/servo"] = {"ros__parameters": servo}
-    params["interpolator"] = {
-        "ros__parameters": {
-            "path": path,
-            "sample_period_s": Ts,
-            "feed_mm_s": traj["feed_mm_s"],
-            "acceleration_mm_s2": traj["acceleration_mm_s2"],
-            "jerk_mm_s3": traj["jerk_mm_s3"],
-            "corner_stop_angle_deg": traj["corner_stop_angle_deg"],
-            "dwell_before_s": sim["dwell_before_s"],
-            "dwell_after_s": sim["dwell_after_s"],
-        }
-    }
-    delay = delay_steps if delay_steps is not None else 0
-    if delay_steps is None and strategy_flags.zpetc:
-        from axis_servo.build import design_for_axis
-
-        delay = design_for_axis(config, axes[0]).zpetc.preview_steps
-    params["monitor"] = {
-        "ros__parameters": {
-            "path": path,
-            "sample_period_s": Ts,
-            "delay_steps": delay,
-            "record_before_s": sim["record_before_s"],
-        }
-    }
+    params = {"/**": {"ros__parameters": _machine(config, plan)}}
+    params.update({node: {"ros__parameters": values} for node, values in sections.items()})
     return params
 
 
@@ -133,12 +127,24 @@ _QuotingDumper.add_representer(
 )
 
 
-def parameter_file_text(params: dict) -> str:
-    """``params`` as the text of a ROS 2 parameter file."""
-    return HEADER + yaml.dump(params, Dumper=_QuotingDumper, sort_keys=False, allow_unicode=True)
+def _header(plan: ProgramPlan, run: RunOptions) -> str:
+    return (
+        "# ROS 2 parameters of the node graph, generated from machine.yaml by `cnc params`\n"
+        "# (cnc_bringup/node_parameters.py). Do not edit: edit machine.yaml and regenerate.\n"
+        f"# The run: {plan.path}, {plan.strategy}, seed {run.seed}, {run.clock_mode}, {plan.ticks} ticks "
+        f"(the plant stops after them),\n# ZPETC delay {plan.delay_steps} ticks; "
+        f"the recorder writes {run.record} (relative to the recorder's working directory).\n"
+    )
 
 
-def write_parameter_file(params: dict, path: Path) -> Path:
-    """Write ``params`` as a ROS 2 parameter file."""
-    path.write_text(parameter_file_text(params))
+def parameter_file_text(config: MachineConfig, plan: ProgramPlan, run: RunOptions | None = None) -> str:
+    """The text of the ROS 2 parameter file for the graph running ``plan``."""
+    run = run or RunOptions()
+    params = node_parameters(config, plan, run)
+    return _header(plan, run) + yaml.dump(params, Dumper=_QuotingDumper, sort_keys=False, allow_unicode=True)
+
+
+def write_parameter_file(config: MachineConfig, plan: ProgramPlan, run: RunOptions, path: Path) -> Path:
+    """Write the parameter file for the graph running ``plan`` to ``path``."""
+    path.write_text(parameter_file_text(config, plan, run))
     return path

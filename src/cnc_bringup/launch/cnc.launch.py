@@ -1,8 +1,12 @@
-"""The node graph for a full ROS 2 install: `ros2 launch cnc_bringup cnc.launch.py [path:=diamond]`.
+"""The node graph for a full ROS 2 install: `ros2 launch cnc_bringup cnc.launch.py [params_file:=FILE]`.
 
-The same processes `cnc run` starts, with the shipped parameter file config/nodes.yaml (generated from
-machine.yaml by `cnc params`). The plant runs until shut down (ticks 0) and the recorder writes
-`output`. Not run on the development machines: PyPI has no `launch` package (see README).
+The same processes `cnc run` starts, each with one parameter file: by default the shipped
+config/nodes.yaml, the circle with machine.yaml's strategy (the plant stops after the circle's ticks and
+the recorder writes circle.mcap in the working directory). For another program, strategy or seed, write
+a file with `cnc params --path diamond --strategy ppc --output diamond.yaml` and pass it as
+``params_file``: the plant's ticks and start point and the monitor's delay come from the program's plan,
+so a file is made for one program. Not run on the development machines: PyPI has no `launch` package
+(see README).
 """
 
 from launch import LaunchDescription
@@ -13,57 +17,30 @@ from launch_ros.substitutions import FindPackageShare
 
 
 def generate_launch_description() -> LaunchDescription:
-    params = PathJoinSubstitution([FindPackageShare("cnc_bringup"), "config", "nodes.yaml"])
-    path = LaunchConfiguration("path")
-    output = LaunchConfiguration("output")
-    overrides = {"path": path}
-    servos = [
-        Node(
-            package="axis_servo",
-            executable="servo",
-            name="servo",
-            namespace=f"axis_{axis}",
-            parameters=[params, {"axis": axis}],
+    shipped = PathJoinSubstitution([FindPackageShare("cnc_bringup"), "config", "nodes.yaml"])
+    params = LaunchConfiguration("params_file")
+
+    def node(package: str, executable: str, namespace: str = "") -> Node:
+        return Node(
+            package=package,
+            executable=executable,
+            name=executable,
+            namespace=namespace,
+            parameters=[params],
             output="screen",
         )
-        for axis in ("x", "y")
-    ]
+
     return LaunchDescription(
         [
             DeclareLaunchArgument(
-                "path", default_value="circle", description="circle, diamond or a .ngc file"
+                "params_file", default_value=shipped, description="parameter file written by `cnc params`"
             ),
-            DeclareLaunchArgument(
-                "output", default_value="cnc_run.mcap", description="MCAP recording to write"
-            ),
-            Node(
-                package="contour_monitor",
-                executable="recorder",
-                name="recorder",
-                parameters=[{"output": output}],
-                output="screen",
-            ),
-            Node(
-                package="contour_monitor",
-                executable="monitor",
-                name="monitor",
-                parameters=[params, overrides],
-                output="screen",
-            ),
-            Node(
-                package="cnc_interpolator",
-                executable="interpolator",
-                name="interpolator",
-                parameters=[params, overrides],
-                output="screen",
-            ),
-            *servos,
-            Node(
-                package="drive_plant_sim",
-                executable="plant",
-                name="plant",
-                parameters=[params],
-                output="screen",
-            ),
+            node("contour_monitor", "recorder"),
+            node("contour_monitor", "monitor"),
+            node("cnc_interpolator", "interpolator"),
+            node("axis_servo", "servo", "axis_x"),
+            node("axis_servo", "servo", "axis_y"),
+            # The plant starts the ticks once its peers are there.
+            node("drive_plant_sim", "plant"),
         ]
     )
