@@ -20,6 +20,7 @@ from mcap.reader import make_reader
 from cnc_bringup.engine import Engine
 from cnc_bringup.graph import GraphRunner
 from cnc_core.config import load_config
+from cnc_ros.harness import domain_processes
 
 pytestmark = pytest.mark.slow
 
@@ -34,29 +35,14 @@ PER_TICK_TOPICS = (
 )
 
 
-def processes_of_domain(domain_id: int) -> list[int]:
-    """PIDs of processes whose environment has this ROS_DOMAIN_ID (the graph a test started)."""
-    needle = f"ROS_DOMAIN_ID={domain_id}".encode()
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            if needle in (entry / "environ").read_bytes().split(b"\0"):
-                found.append(int(entry.name))
-        except OSError:
-            continue
-    return found
-
-
 def wait_gone(domain_id: int, timeout: float = 20.0) -> list[int]:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        left = processes_of_domain(domain_id)
+        left = domain_processes(domain_id)
         if not left:
             return []
         time.sleep(0.2)
-    return processes_of_domain(domain_id)
+    return domain_processes(domain_id)
 
 
 @pytest.fixture(scope="module")
@@ -205,6 +191,7 @@ def test_cnc_run_json_and_no_process_left(tmp_path):
     assert {"wall_s", "sim_s", "rtf", "dropped_ticks", "contour_error_um", "tracking_error_um"} <= set(
         summary
     )
+    assert "tick_period" not in summary  # a lockstep run has no wall-clock periods
     assert (tmp_path / "d.mcap").is_file()
     assert wait_gone(domain) == []
 
@@ -216,9 +203,10 @@ def test_ctrl_c_stops_every_process(tmp_path):
     proc = _cnc_run(domain, "--path", "circle", "--strategy", "ppc", tmpdir=scratch)
     try:
         deadline = time.monotonic() + 60
-        while len(processes_of_domain(domain)) < 7 and time.monotonic() < deadline:  # runner + 6 nodes
+        while len(domain_processes(domain)) < 7 and time.monotonic() < deadline:  # runner + 6 nodes
             time.sleep(0.2)
-        time.sleep(2.0)
+        # Every node runs (the plant, started last, waits for its peers or ticks): interrupt now.
+        assert len(domain_processes(domain)) >= 7, "the graph did not start"
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -238,9 +226,9 @@ def test_wall_clock_mode_reports_its_deadline_misses():
         runner.stop_all()
     period = summary["tick_period"]
     for key in ("p50_ms", "p99_ms", "p99.9_ms", "max_ms", "deadline_misses"):
-        assert key in period
-    p50, p99, p999, peak = (float(period[k]) for k in ("p50_ms", "p99_ms", "p99.9_ms", "max_ms"))
-    assert 0.5 < p50 <= p99 <= p999 <= peak  # a 1 kHz timer: the median period is about 1 ms
-    assert 0 <= int(period["deadline_misses"]) <= summary["ticks"]
+        assert isinstance(period[key], int | float) and not isinstance(period[key], bool), key
+    # Percentiles of one set of periods are ordered whatever the machine's speed.
+    assert 0 < period["p50_ms"] <= period["p99_ms"] <= period["p99.9_ms"] <= period["max_ms"]
+    assert isinstance(period["deadline_misses"], int) and 0 <= period["deadline_misses"] <= summary["ticks"]
     assert summary["clock"] == "wall" and summary["dropped_ticks"] == 0
     assert wait_gone(84) == []

@@ -37,9 +37,10 @@ def format_run(s: dict[str, Any]) -> str:
         + ", ".join(f"{a} {v:+.2f}" for a, v in rest["after"].items())
         + " µm"
     )
-    for key in ("wall_s", "sim_s", "rtf", "dropped_ticks"):
+    # The graph's figures (`cnc run`), rounded to what a wall-clock measurement resolves.
+    for key, form in (("wall_s", ".3f"), ("sim_s", ".3f"), ("rtf", ".2f"), ("dropped_ticks", "d")):
         if key in s:
-            lines.append(f"  {key}: {s[key]}")
+            lines.append(f"  {key}: {s[key]:{form}}")
     return "\n".join(lines)
 
 
