@@ -4,8 +4,8 @@ A recording is the MCAP the recorder writes (a ``.mcap`` file or a rosbag2 bag d
 :func:`read_recording` decodes it with ``mcap`` + ``mcap_ros2`` into a :class:`Recording` of numpy arrays
 indexed by tick (``tick = round(stamp / Ts)``), converted back to the cores' units (m * 1e3 -> mm; motor
 velocities rad/s, commands V, torques N·m unchanged). :func:`recording_metrics` recomputes the error
-report exactly as the in-process engine does (same estimators, same windows), so for a graph run it
-equals `cnc sim`'s metrics.
+report exactly as the in-process engine does (same estimators, the windows of
+:mod:`contour_monitor.windows`), so for a graph run it equals `cnc sim`'s metrics.
 
 Nothing here imports rclpy.
 """
@@ -24,13 +24,12 @@ from mcap_ros2.decoder import DecoderFactory
 from cnc_core.timebase import period_ns, stamp_to_tick
 from cnc_interpolator.toolpath import Toolpath
 from contour_monitor.contour import ContourErrorEstimator
-from contour_monitor.metrics import error_report
-from contour_monitor.statistics import RunningStatistics
 from contour_monitor.tracking import TrackingErrorEstimator
+from contour_monitor.windows import REST_WINDOW_TICKS, MetricWindows, WindowedMetrics
 
 __all__ = [
-    "REST_WINDOW_TICKS",
     "Recording",
+    "errors_and_metrics",
     "metrics_from_arrays",
     "mcap_file_of",
     "read_recording",
@@ -94,21 +93,20 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
     by_topic: dict[str, list] = {}
     with open(mcap_file_of(path), "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
-            by_topic.setdefault(channel.topic, []).append((message.log_time, decoded))
+        for _, channel, _message, decoded in reader.iter_decoded_messages(log_time_order=True):
+            by_topic.setdefault(channel.topic, []).append(decoded)
     info = None
     if by_topic.get("/cnc/program_info"):
         try:
-            info = json.loads(by_topic["/cnc/program_info"][-1][1].data)
+            info = json.loads(by_topic["/cnc/program_info"][-1].data)
         except ValueError:
             info = None
     Ts = sample_period_s or (info or {}).get("sample_period_s") or 0.001
     period = period_ns(Ts)
     fb_msgs = by_topic.get("/drive/feedback", [])
-    axes: tuple[str, ...] = tuple(fb_msgs[0][1].name) if fb_msgs and fb_msgs[0][1].name else PATH_AXES
+    axes: tuple[str, ...] = tuple(fb_msgs[0].name) if fb_msgs and fb_msgs[0].name else PATH_AXES
     source = fb_msgs or by_topic.get("/cnc/reference", [])
-    last = max((_tick(m.header.stamp, period) for _, m in source), default=-1)
-    n = last + 1
+    n = max((_tick(m.header.stamp, period) for m in source), default=-1) + 1
     na = len(axes)
 
     def empty(*shape):
@@ -130,52 +128,59 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
         contour_error_mm=empty(2),
         tracking_error_mm=empty(2),
         clock_ticks=np.array(
-            [stamp_to_tick(m.clock.sec, m.clock.nanosec, period) for _, m in by_topic.get("/clock", [])],
+            [stamp_to_tick(m.clock.sec, m.clock.nanosec, period) for m in by_topic.get("/clock", [])],
             dtype=np.int64,
         ),
         program_info=info,
         message_counts={t: len(v) for t, v in by_topic.items()},
     )
-    for _, m in by_topic.get("/cnc/reference", []):
+    _fill_drive(rec, by_topic, period)
+    _fill_monitor(rec, by_topic, period)
+    return rec
+
+
+def _fill_drive(rec: Recording, by_topic: dict[str, list], period: int) -> None:
+    """The reference, the plant's and the servos' signals of ``rec`` from their messages."""
+    for m in by_topic.get("/cnc/reference", []):
         k = _tick(m.header.stamp, period)
         _put(rec.reference_mm, k, [v * 1e3 for v in m.position])
         _put(rec.reference_velocity_mm_s, k, [v * 1e3 for v in m.velocity])
-    for _, m in fb_msgs:
+    for m in by_topic.get("/drive/feedback", []):
         k = _tick(m.header.stamp, period)
         _put(rec.feedback_position_mm, k, [v * 1e3 for v in m.position])
         _put(rec.feedback_velocity_rad_s, k, m.velocity)
-    for _, m in by_topic.get("/drive/true_state", []):
+    for m in by_topic.get("/drive/true_state", []):
         k = _tick(m.header.stamp, period)
         _put(rec.true_position_mm, k, [v * 1e3 for v in m.position])
         _put(rec.true_velocity_rad_s, k, m.velocity)
         _put(rec.disturbance_torque_nm, k, m.effort)
-    for i, a in enumerate(axes):
-        for _, m in by_topic.get(f"/axis_{a}/command", []):
+    n = rec.ticks
+    for i, a in enumerate(rec.axes):
+        for m in by_topic.get(f"/axis_{a}/command", []):
             k = _tick(m.header.stamp, period)
             if 0 <= k < n and m.effort:
                 rec.command_v[k, i] = float(m.effort[0])
-        for _, m in by_topic.get(f"/axis_{a}/estimate", []):
+        for m in by_topic.get(f"/axis_{a}/estimate", []):
             k = _tick(m.header.stamp, period)
             if 0 <= k < n and m.position and m.velocity and m.effort:
                 rec.estimate[k, i] = (m.position[0] * 1e3, m.velocity[0], m.effort[0])
-    for _, m in by_topic.get("/monitor/contour_error", []):
+
+
+def _fill_monitor(rec: Recording, by_topic: dict[str, list], period: int) -> None:
+    """The monitor's outputs of ``rec`` from their messages."""
+    for m in by_topic.get("/monitor/contour_error", []):
         k = _tick(m.header.stamp, period)
         _put(rec.contour_error_mm, k, (m.vector.x * 1e3, m.vector.y * 1e3))
-    for _, m in by_topic.get("/monitor/tracking_error", []):
+    for m in by_topic.get("/monitor/tracking_error", []):
         k = _tick(m.header.stamp, period)
         _put(rec.tracking_error_mm, k, [v * 1e3 for v in m.position])
-    for _, m in by_topic.get("/monitor/statistics", []):
+    for m in by_topic.get("/monitor/statistics", []):
         rec.statistics.append(
             {
                 "tick": _tick(m.header.stamp, period),
                 "status": {s.name: {kv.key: kv.value for kv in s.values} for s in m.status},
             }
         )
-    return rec
-
-
-#: Rest errors are averaged over this many ticks (the engine's ``REST_WINDOW_TICKS``).
-REST_WINDOW_TICKS = 50
 
 
 def metrics_from_arrays(*args, **kwargs) -> dict:
@@ -197,66 +202,39 @@ def errors_and_metrics(
 ) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
     """Per-tick errors and the metrics of a run, from per-tick XY positions in mm.
 
-    The one definition of the metric windows, used by the in-process engine, by the analysis of a
-    recording and (tick by tick, with the same cores) by the monitor node. Returns the metrics dict
-    (µm) and the signed contour error from the encoder and from the true position and the tracking error
-    (ticks × axes, NaN for the first ``delay_steps`` ticks), all in mm.
-
-    - ``contour_error_um`` / ``contour_error_true_um``: encoder / true position, ticks ``[start, end + d]``;
-    - ``tracking_error_um``: ``r(k − d) − y(k)`` over ``[start + d, end + d]``;
-    - ``table2_error_um`` (when ``record_before_ticks`` is given): contour and tracking error from tick
-      ``max(start − record_before_ticks, d)`` to the last;
-    - ``rest_error_um`` / ``rest_error_true_um``: mean of ``r − y`` over the ``rest_window_ticks`` ticks
-      before ``start`` and the last ``rest_window_ticks`` ticks.
+    Used by the in-process engine and by the analysis of a recording; the windows and statistics are
+    :mod:`contour_monitor.windows`' (which the monitor node drives too, tick by tick, with the same
+    cores). Returns the metrics dict (µm, :meth:`~contour_monitor.windows.WindowedMetrics.report`) and the
+    signed contour error from the encoder and from the true position and the tracking error (ticks ×
+    axes, NaN for the first ``delay_steps`` ticks), all in mm. ``record_before_ticks`` None: no Table 2
+    window.
     """
     ref = np.asarray(reference_mm, dtype=float)
     fb = np.asarray(feedback_mm, dtype=float)
     tr = np.asarray(true_mm, dtype=float)
     n = len(fb)
     d = int(delay_steps)
-    start, end = int(motion_start_tick), int(motion_end_tick)
+    windows = MetricWindows(
+        int(motion_start_tick), int(motion_end_tick), d, n, record_before_ticks, int(rest_window_ticks)
+    )
+    metrics = WindowedMetrics(axes, windows)
     contour = ContourErrorEstimator(toolpath)
     contour_true = ContourErrorEstimator(toolpath)
     tracking = TrackingErrorEstimator(axes, delay_steps=d)
     e_contour = np.empty(n)
     e_contour_true = np.empty(n)
     e_tracking = np.full((n, len(axes)), np.nan)
-    contour_stats = RunningStatistics()
-    contour_true_stats = RunningStatistics()
     fb_rows = fb.tolist()
     tr_rows = tr.tolist()
     ref_rows = ref.tolist()
     for k in range(n):
-        e_contour[k] = contour.update(fb_rows[k])
-        e_contour_true[k] = e_true = contour_true.update(tr_rows[k])
+        e_contour[k] = c = contour.update(fb_rows[k])
+        e_contour_true[k] = c_true = contour_true.update(tr_rows[k])
         e = tracking.update(ref_rows[k], fb_rows[k])
         if e is not None:
             e_tracking[k] = e
-        if start <= k <= end + d:
-            contour_stats.update(e_contour[k])
-            contour_true_stats.update(e_true)
-    motion = slice(start + d, end + d + 1)
-    tracking_stats = {a: RunningStatistics() for a in axes}
-    for i, a in enumerate(axes):
-        tracking_stats[a].extend(e_tracking[motion, i])
-    metrics = error_report(contour_stats, tracking_stats)
-    metrics["contour_error_true_um"] = error_report(contour_true_stats)["contour_error_um"]
-    if record_before_ticks is not None:
-        first = max(start - int(record_before_ticks), d)
-        record_contour = RunningStatistics()
-        record_contour.extend(e_contour[first:])
-        record_tracking = {a: RunningStatistics() for a in axes}
-        for i, a in enumerate(axes):
-            record_tracking[a].extend(e_tracking[first:, i])
-        metrics["table2_error_um"] = error_report(record_contour, record_tracking)
-    w = int(rest_window_ticks)
-    windows = {"before": slice(max(start - w, 0), start), "after": slice(n - w, n)}
-    for key, position in (("rest_error_um", fb), ("rest_error_true_um", tr)):
-        metrics[key] = {
-            when: {a: float(np.mean(ref[s, i] - position[s, i])) * 1e3 for i, a in enumerate(axes)}
-            for when, s in windows.items()
-        }
-    return metrics, e_contour, e_contour_true, e_tracking
+        metrics.update(k, c, c_true, e, ref_rows[k], fb_rows[k], tr_rows[k])
+    return metrics.report(), e_contour, e_contour_true, e_tracking
 
 
 def recording_metrics(

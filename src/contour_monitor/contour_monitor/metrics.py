@@ -15,9 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from contour_monitor.contour import ContourErrorEstimator
 from contour_monitor.statistics import RunningStatistics
-from contour_monitor.tracking import TrackingErrorEstimator
 
 __all__ = ["MM_TO_UM", "error_report", "max_rms_um"]
 
@@ -33,32 +31,28 @@ def max_rms_um(stats: RunningStatistics) -> dict[str, float]:
 
 
 def error_report(
-    contour: ContourErrorEstimator | RunningStatistics | None = None,
-    tracking: TrackingErrorEstimator | Mapping[str, RunningStatistics] | None = None,
+    contour: RunningStatistics | None = None,
+    tracking: Mapping[str, RunningStatistics] | None = None,
 ) -> dict[str, dict]:
-    """Build the report dict from estimators or their statistics (mm in, µm out).
+    """Build the report dict from statistics (mm in, µm out).
 
     Parameters
     ----------
     contour
-        A :class:`~contour_monitor.contour.ContourErrorEstimator` (its ``statistics`` are used) or a
-        :class:`~contour_monitor.statistics.RunningStatistics` of the contour error in mm. None omits
-        the ``"contour_error_um"`` key.
+        Statistics of the contour error in mm. None omits the ``"contour_error_um"`` key.
     tracking
-        A :class:`~contour_monitor.tracking.TrackingErrorEstimator` or a mapping of axis name to
-        statistics of that axis' tracking error in mm. None omits the ``"tracking_error_um"`` key.
+        Axis name -> statistics of that axis' tracking error in mm. None omits the
+        ``"tracking_error_um"`` key.
 
     Returns
     -------
     dict
         ``{"contour_error_um": {"max", "rms"}, "tracking_error_um": {axis: {"max", "rms"}}}`` in µm,
-        axes in the estimator's (or mapping's) order.
+        axes in the mapping's order.
     """
     report: dict[str, dict] = {}
     if contour is not None:
-        stats = contour.statistics if isinstance(contour, ContourErrorEstimator) else contour
-        report["contour_error_um"] = max_rms_um(stats)
+        report["contour_error_um"] = max_rms_um(contour)
     if tracking is not None:
-        per_axis = tracking.statistics if isinstance(tracking, TrackingErrorEstimator) else tracking
-        report["tracking_error_um"] = {axis: max_rms_um(s) for axis, s in per_axis.items()}
+        report["tracking_error_um"] = {axis: max_rms_um(s) for axis, s in tracking.items()}
     return report

@@ -120,18 +120,6 @@ class RunningStatistics:
             return math.nan
         return max(abs(self.max), abs(self.min))
 
-    def as_dict(self) -> dict[str, float]:
-        """All statistics as a plain dict (same units as the samples)."""
-        return {
-            "count": self.count,
-            "max_abs": self.max_abs,
-            "max": self.max,
-            "min": self.min,
-            "mean": self.mean,
-            "rms": self.rms,
-            "std": self.std,
-        }
-
     def __repr__(self) -> str:
         return (
             f"RunningStatistics(count={self.count}, max_abs={self.max_abs:.6g}, "

@@ -16,7 +16,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from contour_monitor.contour import contour_error_of_run
-from contour_monitor.statistics import RunningStatistics
 
 __all__ = ["TrackingErrorEstimator", "contour_error_of_run", "tracking_error_of_run"]
 
@@ -32,16 +31,10 @@ class TrackingErrorEstimator:
         The servo's preview delay ``d`` (samples, ≥ 0): the actual position of tick ``k`` is compared
         with the reference of tick ``k − d``.
 
-    Attributes
-    ----------
-    statistics : dict[str, RunningStatistics]
-        Running statistics of each axis' tracking error (mm), keyed by axis name.
-    last_error_mm : tuple[float, ...] | None
-        The last returned error, or None while the delay buffer is filling.
-
     Notes
     -----
-    O(number of axes) per update: one ring buffer of ``d + 1`` references.
+    O(number of axes) per update: one ring buffer of ``d + 1`` references. The statistics over the
+    run's windows are :class:`contour_monitor.windows.WindowedMetrics`'.
     """
 
     def __init__(self, axes: Sequence[str] = ("x", "y"), delay_steps: int = 0) -> None:
@@ -52,16 +45,6 @@ class TrackingErrorEstimator:
             raise ValueError("at least one axis is needed")
         self.delay_steps = int(delay_steps)
         self._buffer: deque[tuple[float, ...]] = deque(maxlen=self.delay_steps + 1)
-        self.statistics = {a: RunningStatistics() for a in self.axes}
-        self._stats = tuple(self.statistics[a] for a in self.axes)
-        self.last_error_mm: tuple[float, ...] | None = None
-
-    def reset(self) -> None:
-        """Empty the delay buffer and the statistics."""
-        self._buffer.clear()
-        for s in self._stats:
-            s.reset()
-        self.last_error_mm = None
 
     def update(
         self, reference_xy_mm: Sequence[float], actual_xy_mm: Sequence[float]
@@ -79,7 +62,7 @@ class TrackingErrorEstimator:
         -------
         tuple of float or None
             ``r(k − d) − y(k)`` per axis, in :attr:`axes` order (mm), or None for the first ``d`` ticks
-            while the delay buffer fills (those ticks do not enter the statistics).
+            while the delay buffer fills.
         """
         n = len(self.axes)
         if len(reference_xy_mm) < n or len(actual_xy_mm) < n:
@@ -88,11 +71,7 @@ class TrackingErrorEstimator:
         if len(self._buffer) <= self.delay_steps:
             return None
         ref = self._buffer[0]
-        err = tuple(ref[i] - float(actual_xy_mm[i]) for i in range(n))
-        for s, e in zip(self._stats, err, strict=True):
-            s.update(e)
-        self.last_error_mm = err
-        return err
+        return tuple(ref[i] - float(actual_xy_mm[i]) for i in range(n))
 
 
 def tracking_error_of_run(

@@ -66,9 +66,6 @@ def test_tracking_delay_alignment(delay):
     out = [est.update(ref[i], act[i]) for i in range(n)]
     assert all(o is None for o in out[:delay])
     np.testing.assert_allclose(np.array(out[delay:]), np.tile(offset, (n - delay, 1)), atol=1e-15)
-    assert est.statistics["x"].count == n - delay
-    assert est.statistics["x"].max_abs == pytest.approx(0.004)
-    assert est.statistics["y"].rms == pytest.approx(0.002)
     batch = tracking_error_of_run(ref, act, delay)
     assert np.all(np.isnan(batch[:delay]))
     np.testing.assert_allclose(batch[delay:], np.array(out[delay:]), atol=0.0)
@@ -83,12 +80,17 @@ def test_tracking_rejects_bad_arguments():
 
 def test_report_shape_in_micrometres():
     tp = paper_circle()
-    contour = ContourErrorEstimator(tp)
-    tracking = TrackingErrorEstimator(("x", "y"), delay_steps=0)
+    estimator = ContourErrorEstimator(tp)
+    tracking_estimator = TrackingErrorEstimator(("x", "y"), delay_steps=0)
+    contour = RunningStatistics()
+    tracking = {"x": RunningStatistics(), "y": RunningStatistics()}
     for a in np.linspace(0.0, 2.0 * math.pi, 100):
         p = (35.03 * math.cos(a), 35.03 * math.sin(a))
-        contour.update(p)
-        tracking.update((p[0] + 0.005, p[1] - 0.001), p)
+        contour.update(estimator.update(p))
+        for stats, e in zip(
+            tracking.values(), tracking_estimator.update((p[0] + 0.005, p[1] - 0.001), p), strict=True
+        ):
+            stats.update(e)
     rep = error_report(contour, tracking)
     assert set(rep) == {"contour_error_um", "tracking_error_um"}
     assert rep["contour_error_um"]["max"] == pytest.approx(30.0, abs=1e-6)
@@ -96,8 +98,6 @@ def test_report_shape_in_micrometres():
     assert list(rep["tracking_error_um"]) == ["x", "y"]
     assert rep["tracking_error_um"]["x"] == pytest.approx({"max": 5.0, "rms": 5.0}, abs=1e-9)
     assert rep["tracking_error_um"]["y"] == pytest.approx({"max": 1.0, "rms": 1.0}, abs=1e-9)
-    # The same from bare statistics.
-    assert error_report(contour.statistics, tracking.statistics) == rep
     assert error_report(contour) == {"contour_error_um": rep["contour_error_um"]}
     empty = max_rms_um(RunningStatistics())
     assert math.isnan(empty["max"]) and math.isnan(empty["rms"])
