@@ -4,25 +4,19 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
-rclpy = pytest.importorskip("rclpy")
-
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import Vector3Stamped  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-
-from cnc_interpolator.toolpath import paper_circle  # noqa: E402
-from cnc_ros.harness import NodeGraph  # noqa: E402
-from contour_monitor.analysis import metrics_from_arrays  # noqa: E402
-
-BIN = Path(sys.executable).parent
+from cnc_interpolator.toolpath import paper_circle
+from cnc_ros.contract import reader_qos, topic
+from cnc_ros.harness import NodeGraph
+from contour_monitor.analysis import metrics_from_arrays
 
 
 class Graph(NodeGraph):
@@ -56,26 +50,27 @@ def test_radial_offset_gives_contour_error(graph):
     n, start, end, d = 400, 60, 340, 2
     offset_mm = 0.030
     g = graph
-    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    latched = QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    # The publishers of the graph's contract, as the interpolator and the plant offer them.
+    info_pub, ref_pub, fb_pub, true_pub = (
+        g.node.create_publisher(msg_type, name, topic(name).qos)
+        for msg_type, name in (
+            (String, "/cnc/program_info"),
+            (JointState, "/cnc/reference"),
+            (JointState, "/drive/feedback"),
+            (JointState, "/drive/true_state"),
+        )
     )
-    info_pub = g.node.create_publisher(
-        String,
-        "/cnc/program_info",
-        QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-        ),
-    )
-    ref_pub = g.node.create_publisher(JointState, "/cnc/reference", latched)
-    fb_pub = g.node.create_publisher(JointState, "/drive/feedback", reliable)
-    true_pub = g.node.create_publisher(JointState, "/drive/true_state", reliable)
     contour: list[Vector3Stamped] = []
     tracking: list[JointState] = []
     stats: list[DiagnosticArray] = []
-    g.node.create_subscription(Vector3Stamped, "/monitor/contour_error", contour.append, reliable)
-    g.node.create_subscription(JointState, "/monitor/tracking_error", tracking.append, reliable)
-    g.node.create_subscription(DiagnosticArray, "/monitor/statistics", stats.append, reliable)
+    outputs = [
+        g.node.create_subscription(msg_type, name, received.append, reader_qos(name))
+        for msg_type, name, received in (
+            (Vector3Stamped, "/monitor/contour_error", contour),
+            (JointState, "/monitor/tracking_error", tracking),
+            (DiagnosticArray, "/monitor/statistics", stats),
+        )
+    ]
     info = {
         "path": "circle",
         "sample_period_s": 0.001,
@@ -95,13 +90,14 @@ def test_radial_offset_gives_contour_error(graph):
         "-p",
         "statistics_period_ticks:=100",
         "-p",
-        "record_before_s:=0.02",
+        "simulation.record_before_s:=0.02",
         "-p",
         "rest_window_ticks:=10",
     )
     pubs = (ref_pub, fb_pub, true_pub)
-    assert g.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 15.0)
-    g.spin_until(lambda: False, 0.5)  # let the monitor's publishers match our subscriptions too
+    assert g.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 60.0)
+    # The monitor's publishers must match our readers too, or its first messages go nowhere.
+    assert g.spin_until(lambda: all(s.get_publisher_count() >= 1 for s in outputs), 60.0)
 
     R = 35.0
     ref_mm = np.empty((n, 2))
@@ -132,7 +128,7 @@ def test_radial_offset_gives_contour_error(graph):
             and len(tracking) >= n - d
             and any(s.status[0].message == "final" for s in stats)
         ),
-        15.0,
+        60.0,
     ), (len(contour), len(tracking), len(stats))
 
     assert [_tick(m) for m in contour] == list(range(n))
@@ -154,6 +150,21 @@ def test_radial_offset_gives_contour_error(graph):
     assert float(by_name["contour_error"]["rms_um"]) == pytest.approx(30.0, abs=1e-6)
     assert int(by_name["contour_error"]["count"]) == end + d - start + 1
     assert int(by_name["tracking_error_x"]["count"]) == end - start + 1
+    # Table 2's window: from 20 ticks (record_before_s 0.02 s at 1 ms) before the motion to the last tick.
+    assert int(by_name["table2_contour_error"]["count"]) == n - (start - 20)
+    assert int(by_name["table2_tracking_error_y"]["count"]) == n - (start - 20)
+    assert by_name["monitor"]["contour_window"] == f"{start}..{end + d}"
+    assert by_name["monitor"]["tracking_window"] == f"{start + d}..{end + d}"
+    # At rest (before the motion and after it, a whole turn later) the reference is the bottom of the
+    # circle and the table sits 0.002 rad behind it on the radius R + 30 µm: r - y in closed form (µm).
+    bottom, behind = -math.pi / 2, -math.pi / 2 - 0.002
+    rest_um = {
+        "x": (R * math.cos(bottom) - (R + offset_mm) * math.cos(behind)) * 1e3,
+        "y": (R * math.sin(bottom) - (R + offset_mm) * math.sin(behind)) * 1e3,
+    }
+    for a in ("x", "y"):
+        for key in (f"rest_before_{a}_um", f"rest_after_{a}_um", f"rest_true_before_{a}_um"):
+            assert float(by_name["monitor"][key]) == pytest.approx(rest_um[a], rel=1e-9, abs=1e-9)
     # The final numbers are exactly the engine's (the shared window computation of analysis.py).
     expected = metrics_from_arrays(
         paper_circle(), ref_mm * 1e-3 * 1e3, fb_mm * 1e-3 * 1e3, fb_mm * 1e-3 * 1e3, d, start, end, 20, 10
@@ -175,3 +186,19 @@ def test_radial_offset_gives_contour_error(graph):
     )
     periodic = [s for s in stats if s.status[0].message == "running"]
     assert [_tick(s) for s in periodic] == [99, 199, 299]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("graph", [66], indirect=True)
+def test_monitor_without_peers_says_what_it_waits_for(graph):
+    monitor = graph.start("monitor")
+    waiting = (
+        "waiting for a publisher of /cnc/program_info, /cnc/reference, /drive/feedback, /drive/true_state\n"
+    )
+    # Said again every few seconds, not once.
+    assert graph.spin_until(lambda: monitor.output().count(waiting) >= 2, 60.0), monitor.tail()
+    # Once the interpolator's topics have a publisher, only the plant's are missing.
+    graph.node.create_publisher(String, "/cnc/program_info", topic("/cnc/program_info").qos)
+    graph.node.create_publisher(JointState, "/cnc/reference", topic("/cnc/reference").qos)
+    rest = "waiting for a publisher of /drive/feedback, /drive/true_state\n"
+    assert graph.spin_until(lambda: rest in monitor.output(), 60.0), monitor.tail()
