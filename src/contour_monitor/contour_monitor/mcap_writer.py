@@ -32,7 +32,7 @@ from __future__ import annotations
 import io
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -56,6 +56,7 @@ __all__ = [
     "METADATA_VERSION",
     "Ros2McapWriter",
     "default_qos_profiles_yaml",
+    "offered_qos_yaml",
     "qos_profiles_yaml",
     "read_rosbag2_metadata",
     "validate_topic_name",
@@ -162,6 +163,42 @@ def default_qos_profiles_yaml() -> str:
     """The profile used when :meth:`Ros2McapWriter.add_topic` is given none: one reliable, volatile,
     keep-last-10 publisher (rclpy's default publisher QoS)."""
     return qos_profiles_yaml()
+
+
+def _policy(policy: Any, default: str) -> str:
+    name = policy.name.lower()
+    return default if name == "system_default" else name
+
+
+def _offered_duration(duration: Any) -> tuple[int, int] | None:
+    """``(sec, nsec)`` of a QoS duration; None (infinite) for 0, the default that rmw makes infinite."""
+    ns = duration.nanoseconds
+    return None if ns == 0 else (ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def offered_qos_yaml(profiles: Sequence[Any]) -> str:
+    """``offered_qos_profiles`` YAML text of publishers with these QoS profiles (rclpy ``QoSProfile``
+    objects: their attributes are read, rclpy is not imported).
+
+    A profile is written as the middleware applies it: a system-default policy as rmw_fastrtps's
+    default (reliable, volatile, automatic liveliness), a zero duration as infinite, so that a
+    publisher's own profile and the one discovery reports for it give the same text.
+    """
+    texts = [
+        qos_profiles_yaml(
+            history=_policy(q.history, "keep_last"),
+            depth=q.depth,
+            reliability=_policy(q.reliability, "reliable"),
+            durability=_policy(q.durability, "volatile"),
+            liveliness=_policy(q.liveliness, "automatic"),
+            deadline=_offered_duration(q.deadline),
+            lifespan=_offered_duration(q.lifespan),
+            liveliness_lease_duration=_offered_duration(q.liveliness_lease_duration),
+            avoid_ros_namespace_conventions=q.avoid_ros_namespace_conventions,
+        )
+        for q in profiles
+    ]
+    return "\n".join(texts)
 
 
 def _parse_qos_yaml(topic: str, text: str) -> list[dict[str, Any]]:
@@ -298,11 +335,6 @@ class Ros2McapWriter:
     def path(self) -> Path:
         """The ``.mcap`` file being written."""
         return self._path
-
-    @property
-    def metadata_yaml_path(self) -> Path | None:
-        """``metadata.yaml`` written on close (bag-directory writers only)."""
-        return self._metadata_yaml_path
 
     @property
     def closed(self) -> bool:
@@ -533,9 +565,9 @@ class Ros2McapWriter:
 
     def __exit__(
         self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
+        _exc_type: type[BaseException] | None,
+        _exc: BaseException | None,
+        _tb: TracebackType | None,
     ) -> None:
         self.close()
 

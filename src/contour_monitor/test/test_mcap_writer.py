@@ -9,6 +9,8 @@ import yaml
 from builtin_interfaces.msg import Time
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.duration import Duration, Infinite
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosHistory, QosReliability
@@ -17,8 +19,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from contour_monitor.mcap_writer import (
+    INFINITE_DURATION,
     METADATA_VERSION,
     Ros2McapWriter,
+    offered_qos_yaml,
     qos_profiles_yaml,
     read_rosbag2_metadata,
 )
@@ -376,3 +380,37 @@ def test_empty_recording(tmp_path):
     with Rosbag2Reader(directory) as reader:
         assert reader.message_count == 0
         assert [c.topic for c in reader.connections] == ["/clock"]
+
+
+def test_offered_qos_is_written_as_the_middleware_applies_it():
+    # A publisher's own profile: system defaults and zero durations are what rmw_fastrtps makes of them
+    # (automatic liveliness, infinite deadline, lifespan and lease), as discovery then reports them.
+    own = QoSProfile(
+        depth=10_000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
+    discovered = QoSProfile(
+        history=HistoryPolicy.UNKNOWN,
+        depth=0,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        deadline=Infinite,
+        lifespan=Duration(seconds=2, nanoseconds=5),
+        liveliness_lease_duration=Infinite,
+    )
+    first, second = yaml.safe_load(offered_qos_yaml([own, discovered]))
+    infinite = dict(zip(("sec", "nsec"), INFINITE_DURATION, strict=True))
+    assert first == {
+        "history": "keep_last",
+        "depth": 10_000,
+        "reliability": "reliable",
+        "durability": "transient_local",
+        "deadline": infinite,
+        "lifespan": infinite,
+        "liveliness": "automatic",
+        "liveliness_lease_duration": infinite,
+        "avoid_ros_namespace_conventions": False,
+    }
+    assert (second["history"], second["depth"], second["reliability"]) == ("unknown", 0, "best_effort")
+    assert second["lifespan"] == {"sec": 2, "nsec": 5} and second["deadline"] == infinite
+    assert offered_qos_yaml([]) == ""

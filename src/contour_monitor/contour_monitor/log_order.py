@@ -1,0 +1,79 @@
+"""The recorder's log times and write order, without ROS: the same messages give the same file.
+
+Messages reach the recorder in an order that depends on the middleware's scheduling (each subscription
+is taken in turn, and the topics' publishers run in different processes). :class:`LogOrder` gives each
+message its log time in simulated time and writes them in order of (log time, channel, arrival) once
+the clock is ``window_ns`` past them, so two runs that publish the same messages write the same file:
+
+- a message whose payload starts with a stamp (a ``std_msgs/Header`` first, see
+  :func:`cnc_ros.canonical.starts_with_stamp`) is logged at that stamp; a negative stamp at the clock;
+- ``/clock`` at its value, which also advances the clock;
+- any other message (``/cnc/program_info``, ``/rosout`` ...) at the latest clock value (0 before the
+  first).
+
+No wall-clock time is involved. Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Callable
+
+__all__ = ["LogOrder"]
+
+
+class LogOrder:
+    """Buffer of messages, written in (log time, channel order, arrival) order once the clock has passed.
+
+    Parameters
+    ----------
+    write
+        Called as ``write(topic, payload, log_time_ns)`` for each message, in order.
+    window_ns
+        A message is written once the clock is this far past its log time (and all at :meth:`flush`).
+    check_every_ns
+        The buffer is checked for what can be written at most once per this much clock time.
+    """
+
+    def __init__(self, write: Callable[[str, bytes, int], None], window_ns: int, check_every_ns: int) -> None:
+        self._write = write
+        self.window_ns = int(window_ns)
+        self._check_every_ns = int(check_every_ns)
+        self._next_check_ns = 0
+        self.clock_ns = 0  #: the latest /clock value (ns)
+        self._heap: list[tuple[int, int, int, str, bytes]] = []
+        self._arrival = 0
+
+    def clock(self, t_ns: int, order: int, topic: str, data: bytes) -> None:
+        """A ``/clock`` message of value ``t_ns``: logged at it, and the clock advances to it."""
+        if t_ns < 0:
+            t_ns = self.clock_ns
+        elif t_ns > self.clock_ns:
+            self.clock_ns = t_ns
+        if t_ns >= self._next_check_ns:
+            self._next_check_ns = t_ns + self._check_every_ns
+            self.flush(t_ns - self.window_ns)
+        self._push(t_ns, order, topic, data)
+
+    def stamped(self, t_ns: int, order: int, topic: str, data: bytes) -> None:
+        """A message stamped ``t_ns`` (logged at the clock if negative)."""
+        self._push(t_ns if t_ns >= 0 else self.clock_ns, order, topic, data)
+
+    def unstamped(self, order: int, topic: str, data: bytes) -> None:
+        """A message without a stamp: logged at the latest clock value."""
+        self._push(self.clock_ns, order, topic, data)
+
+    def _push(self, t_ns: int, order: int, topic: str, data: bytes) -> None:
+        self._arrival += 1
+        heapq.heappush(self._heap, (t_ns, order, self._arrival, topic, data))
+
+    def flush(self, up_to_ns: int | None = None) -> None:
+        """Write the buffered messages logged at or before ``up_to_ns`` (all when None), in order."""
+        heap, write, pop = self._heap, self._write, heapq.heappop
+        while heap and (up_to_ns is None or heap[0][0] <= up_to_ns):
+            t, _, _, topic, data = pop(heap)
+            write(topic, data, t)
+
+    def __len__(self) -> int:
+        """Messages buffered, not yet written."""
+        return len(self._heap)
