@@ -22,7 +22,7 @@ rclpy_serialization = pytest.importorskip("rclpy.serialization")
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-from contour_monitor.recorder_node import CdrCanonicalizer  # noqa: E402
+from cnc_ros.canonical import CdrCanonicalizer  # noqa: E402
 
 
 @pytest.fixture(scope="module")
