@@ -24,22 +24,39 @@ so the error is continuous around convex corners (where it follows a circle abou
 concave ones. Beyond the ends of an open path, the side is that of the extended end tangent; a point
 exactly straight ahead counts as on the right (positive).
 
-Bounded work
-------------
-:class:`ContourErrorEstimator` evaluates only the segments whose path-length interval lies within
-``search_window_mm`` of a hint (the path length of the previous closest point, or the reference path
-length when given), at most ``max_window_segments`` on each side of the hint segment. A full search of
-every segment (O(N)) runs on the first update (unless a reference path length is given), and as a
-fallback when the local result is suspect (the closest point sits on the outer edge of the searched
-range, or lies farther than ``search_window_mm`` from the path); fallbacks are rate-limited to at most
-one per ``full_search_interval`` updates, so the amortised cost per sample stays bounded.
+Exact and bounded work
+----------------------
+The contour error is the distance to the *whole* path, including ``G0`` rapids (they are ordinary
+segments of the toolpath). :class:`ContourErrorEstimator` returns exactly the distance that a search of
+every segment would (so ``|contour(k)| <= |r(k - d) - y(k)|`` whenever the reference ``r(k - d)`` lies on
+the path), with bounded work per sample:
+
+1. a *local search* evaluates the segments whose path-length interval lies within ``search_window_mm`` of
+   a hint (the path length of the previous closest point, or the reference path length when given), at
+   most ``max_window_segments`` on each side of the hint segment. Its best distance ``b`` is an upper
+   bound of the answer;
+2. a *verification* looks up, in a uniform grid of cells built once from the path, every segment that
+   passes through a cell meeting the square of half-side ``b`` about the point, and takes any that is
+   strictly closer. When ``b`` is small against the cell size (the tracking error against the segment
+   length, µm against mm) this is one to four cells; when the square would meet more cells than the path
+   has segments, or more than a quarter of the grid, a search of every segment (O(N)) is cheaper and runs
+   instead (counted in ``full_searches``).
+
+The first update searches every segment (unless a reference path length is given).
+
+The verification is what keeps the estimator on the path where the path comes back to a place it
+passed before (a letter's stroke ending on an earlier stroke, a rapid crossing a cut, a full circle's
+end at its start, a pass doubling back): there the previous closest point may lie on the earlier
+visit, whose path length is far from the tool's, so the window about it need not contain the segment
+the tool is on.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -309,6 +326,159 @@ class _PathGeometry:
         return best
 
 
+class _SegmentGrid:
+    """Uniform grid of square cells, each listing the segments that pass through it.
+
+    Registration is conservative: a segment is listed in every cell that it meets (and possibly a few
+    neighbours), so every segment within distance ``r`` of a point is listed in some cell that meets the
+    square of half-side ``r`` about the point. Only occupied cells are stored.
+
+    Parameters
+    ----------
+    segments
+        The path's segment geometry.
+    min_cells_per_side, max_cells_per_side
+        Bounds on the path's extent over the cell size. The upper one bounds the cells a long segment is
+        listed in; the lower one keeps a path of a few long segments (the diamond) from being one cell,
+        which would make every lookup a search of the whole path.
+    """
+
+    def __init__(
+        self,
+        segments: Sequence[_SegmentGeometry],
+        min_cells_per_side: int = 8,
+        max_cells_per_side: int = 1024,
+    ) -> None:
+        boxes = [_bounding_box(g) for g in segments]
+        self.x0_mm = min(b[0] for b in boxes)
+        self.y0_mm = min(b[1] for b in boxes)
+        x1 = max(b[2] for b in boxes)
+        y1 = max(b[3] for b in boxes)
+        extent_mm = max(x1 - self.x0_mm, y1 - self.y0_mm)
+        # A quarter of the mean segment length: a point near the path then meets the segment it is on
+        # and, at a joint, its neighbours, which the window has already evaluated; a segment is listed
+        # in about 4·L/mean + 2 cells, so the grid holds about six entries per segment whatever the mix
+        # of lengths (a median would let many tiny segments make every long one span thousands of cells).
+        # Measured on an engraving program: a quarter to an eighth is the flat optimum of the work.
+        total_mm = sum(g.length for g in segments)
+        cell_mm = 0.25 * total_mm / len(segments) if total_mm > 0.0 else 1.0
+        if extent_mm > 0.0:
+            cell_mm = min(max(cell_mm, extent_mm / max_cells_per_side), extent_mm / min_cells_per_side)
+        else:
+            cell_mm = max(cell_mm, 1.0)
+        self.cell_mm = cell_mm
+        self.inv_cell = 1.0 / cell_mm
+        self.nx = int((x1 - self.x0_mm) * self.inv_cell) + 1
+        self.ny = int((y1 - self.y0_mm) * self.inv_cell) + 1
+        # Margin for the rounding of the cell arithmetic (mm).
+        self._eps_mm = 1e-9 * (1.0 + extent_mm + abs(self.x0_mm) + abs(self.y0_mm))
+        self.cells: dict[int, list[int]] = {}
+        for j, g in enumerate(segments):
+            self._register(j, g)
+        #: What a lookup needs, in one tuple (one attribute access on the per-sample path).
+        self.lookup = (self.x0_mm, self.y0_mm, self.inv_cell, self.nx, self.ny, self._eps_mm, self.cells)
+
+    def _register_chord(self, j: int, ax: float, ay: float, bx: float, by: float, margin_mm: float) -> None:
+        """List segment ``j`` in every cell within Chebyshev distance ``margin_mm`` of the chord a-b."""
+        m = margin_mm + self._eps_mm
+        if bx < ax:
+            ax, ay, bx, by = bx, by, ax, ay
+        y_min, y_max = min(ay, by), max(ay, by)
+        x0, y0, h, inv, ny, cells = self.x0_mm, self.y0_mm, self.cell_mm, self.inv_cell, self.ny, self.cells
+        ix0 = max(math.floor((ax - m - x0) * inv), 0)
+        ix1 = min(math.floor((bx + m - x0) * inv), self.nx - 1)
+        dx = bx - ax
+        slope = (by - ay) / dx if dx > 0.0 else 0.0
+        nym = ny - 1
+        for ix in range(ix0, ix1 + 1):
+            # The y range of the part of the chord whose x lies within the cell's column widened by the
+            # margin (conditional expressions, not min/max: this loop is most of the grid's build time).
+            if dx > 0.0:
+                col_lo = x0 + ix * h - m
+                col_hi = col_lo + h + 2.0 * m
+                ya = ay + ((ax if ax > col_lo else col_lo) - ax) * slope
+                yb = ay + ((bx if bx < col_hi else col_hi) - ax) * slope
+                if ya > yb:
+                    ya, yb = yb, ya
+                ya = y_min if ya < y_min else ya
+                yb = y_max if yb > y_max else yb
+            else:
+                ya, yb = y_min, y_max
+            iy0 = math.floor((ya - m - y0) * inv)
+            iy1 = math.floor((yb + m - y0) * inv)
+            base = ix * ny
+            for key in range(base + (iy0 if iy0 > 0 else 0), base + (iy1 if iy1 < nym else nym) + 1):
+                lst = cells.get(key)
+                if lst is None:
+                    cells[key] = [j]
+                elif lst[-1] != j:
+                    lst.append(j)
+
+    def _register(self, j: int, g: _SegmentGeometry) -> None:
+        if not g.is_arc:
+            self._register_chord(j, g.ax, g.ay, g.bx, g.by, 0.0)
+            return
+        R = g.radius
+        # Chords whose sagitta is at most a quarter cell: the arc lies within the sagitta of its chords.
+        ratio = min(self.cell_mm / (4.0 * R), 1.0) if R > 0.0 else 1.0
+        step = min(2.0 * math.acos(1.0 - ratio), 0.5 * math.pi)
+        pieces = max(math.ceil(g.sweep_abs / step), 1)
+        dphi = g.sweep_abs / pieces
+        sagitta_mm = R * (1.0 - math.cos(0.5 * dphi))
+        px, py = g.ax, g.ay
+        for i in range(1, pieces + 1):
+            a = g.a0 + g.sgn * dphi * i
+            qx, qy = g.cx + R * math.cos(a), g.cy + R * math.sin(a)
+            self._register_chord(j, px, py, qx, qy, sagitta_mm)
+            px, py = qx, qy
+
+    def segments_near(self, x: float, y: float, r: float, max_cells: int) -> Iterable[int] | None:
+        """Segments listed in the cells that meet the square of half-side ``r`` (mm) about ``(x, y)``.
+
+        Returns None when that square meets more than ``max_cells`` cells or more than a quarter of the
+        grid (the caller then searches every segment, which is cheaper: most of them are candidates). A
+        segment listed in several of the cells appears once.
+        """
+        r += self._eps_mm
+        inv = self.inv_cell
+        nx, ny = self.nx, self.ny
+        # Inlined cell_range: this runs on every sample. int() floors the non-negative values.
+        fx0 = (x - r - self.x0_mm) * inv
+        fx1 = (x + r - self.x0_mm) * inv
+        fy0 = (y - r - self.y0_mm) * inv
+        fy1 = (y + r - self.y0_mm) * inv
+        if fx1 < 0.0 or fy1 < 0.0:
+            return []
+        ix0 = int(fx0) if fx0 > 0.0 else 0
+        iy0 = int(fy0) if fy0 > 0.0 else 0
+        ix1 = min(int(fx1), nx - 1)
+        iy1 = min(int(fy1), ny - 1)
+        if ix0 > ix1 or iy0 > iy1:
+            return []
+        cells = self.cells
+        if ix0 == ix1 and iy0 == iy1:
+            return cells.get(ix0 * ny + iy0, ())
+        cols = ix1 - ix0 + 1
+        rows = iy1 - iy0 + 1
+        if cols * rows > max_cells or 4 * cols * rows > nx * ny:
+            return None
+        found: dict[int, None] = {}
+        for ix in range(ix0, ix1 + 1):
+            base = ix * ny
+            for iy in range(iy0, iy1 + 1):
+                lst = cells.get(base + iy)
+                if lst:
+                    found.update(dict.fromkeys(lst))
+        return found
+
+
+def _bounding_box(g: _SegmentGeometry) -> tuple[float, float, float, float]:
+    """``(x_min, y_min, x_max, y_max)`` of a segment (mm); an arc's is its circle's, a superset."""
+    if g.is_arc:
+        return g.cx - g.radius, g.cy - g.radius, g.cx + g.radius, g.cy + g.radius
+    return min(g.ax, g.bx), min(g.ay, g.by), max(g.ax, g.bx), max(g.ay, g.by)
+
+
 def signed_contour_error(toolpath: Toolpath, point: Sequence[float]) -> float:
     """Signed contour error of one point against a whole toolpath, by full search (O(N) segments).
 
@@ -337,23 +507,24 @@ def signed_contour_error(toolpath: Toolpath, point: Sequence[float]) -> float:
 
 
 class ContourErrorEstimator:
-    """Incremental signed contour error, one sample at a time, with bounded work per sample.
+    """Incremental signed contour error, one sample at a time, exact with bounded work per sample.
 
     Parameters
     ----------
     toolpath
         The commanded path (mm).
     search_window_mm
-        Half-width, in path length, of the window of segments searched around the hint. It must cover
-        the motion between two samples plus the lag of the actual position behind the hint (the
-        reference path length, when given, leads the actual position by the tracking lag and by the
-        ZPETC preview delay). Default 10 mm: 0.17 mm per 1 ms sample at the paper's 170 mm/s.
+        Half-width, in path length, of the window of segments searched around the hint before the grid
+        verification. The answer does not depend on it (the verification makes it exact); the work does:
+        a window that covers the motion between two samples plus the lag of the actual position behind
+        the hint usually finds the closest segment itself. Default 10 mm: 0.17 mm per 1 ms sample at the
+        paper's 170 mm/s.
     max_window_segments
         Cap on the number of segments evaluated on each side of the hint segment, so that the work per
         sample stays bounded even on paths made of very short segments.
     full_search_interval
-        Minimum number of updates between two fallback full searches (the first update's search does not
-        count against it).
+        Deprecated and ignored. It rate-limited a fallback full search, which made the result depend on
+        how long ago the last one ran; the grid verification that replaces it is exact on every update.
 
     Attributes
     ----------
@@ -366,13 +537,14 @@ class ContourErrorEstimator:
     last_segment_index : int
         Segment holding the last closest point.
     evaluations_last_update : int
-        Segment evaluations spent by the last update (a full search counts every segment).
+        Segment evaluations spent by the last update, window and verification (a full search counts every
+        segment).
     total_evaluations, updates, full_searches : int
         Counters for diagnostics and tests.
 
     Notes
     -----
-    See the module docstring for the sign convention and the search policy.
+    See the module docstring for the sign convention and the search.
     """
 
     def __init__(
@@ -380,17 +552,24 @@ class ContourErrorEstimator:
         toolpath: Toolpath,
         search_window_mm: float = 10.0,
         max_window_segments: int = 32,
-        full_search_interval: int = 100,
+        full_search_interval: int | None = None,
     ) -> None:
         if not search_window_mm > 0.0:
             raise ValueError("search_window_mm must be positive")
         if max_window_segments < 1:
             raise ValueError("max_window_segments must be at least 1")
+        if full_search_interval is not None:
+            warnings.warn(
+                "full_search_interval is ignored: the contour error is exact on every update",
+                DeprecationWarning,
+                stacklevel=2,
+            )
         self.toolpath = toolpath
         self.search_window_mm = float(search_window_mm)
         self.max_window_segments = int(max_window_segments)
-        self.full_search_interval = int(full_search_interval)
         self._geo = _PathGeometry(toolpath)
+        # Only needed when the window can miss a segment; a path this short is searched whole.
+        self._grid = _SegmentGrid(self._geo.segments) if self._geo.n > 1 else None
         self.statistics = RunningStatistics()
         self.reset()
 
@@ -402,11 +581,13 @@ class ContourErrorEstimator:
         self.last_segment_index = 0
         self._last_where = _INTERIOR
         self._initialised = False
-        self._since_full = 0
         self.evaluations_last_update = 0
         self.total_evaluations = 0
         self.updates = 0
         self.full_searches = 0
+        # The segments of the last looked-up cell outside the last window, keyed by (cell, first, span).
+        self._outside_key: tuple[int, int, int] | None = None
+        self._outside: tuple[int, ...] = ()
 
     @property
     def closest_point(self) -> np.ndarray:
@@ -434,7 +615,7 @@ class ContourErrorEstimator:
         reference_s_mm
             Optional path length (mm) of the current reference point. When given it centres the search
             window (a closed path wraps it round); otherwise the window is centred on the previous
-            closest point.
+            closest point. Either way the result is the distance to the closest segment of the path.
 
         Returns
         -------
@@ -445,7 +626,6 @@ class ContourErrorEstimator:
         x = float(actual_xy_mm[0])
         y = float(actual_xy_mm[1])
         self.updates += 1
-        self._since_full += 1
         if reference_s_mm is not None:
             i0, s_hint = self._locate(float(reference_s_mm))
         elif self._initialised:
@@ -457,14 +637,10 @@ class ContourErrorEstimator:
             best = geo.full_search(x, y)
             evals = geo.n
             self.full_searches += 1
-            self._since_full = 0
         else:
-            best, evals, suspect = self._local_search(i0, s_hint, x, y)
-            if suspect and self._since_full >= self.full_search_interval:
-                best = geo.full_search(x, y)
-                evals += geo.n
-                self.full_searches += 1
-                self._since_full = 0
+            best, evals, first = self._local_search(i0, s_hint, x, y)
+            if evals < geo.n and best[1] > 0.0:
+                best, evals = self._verify(x, y, best, evals, first)
         i, d, s_local, where, left = best
         err = geo.signed(i, x, y, d, where, left)
         self._initialised = True
@@ -477,10 +653,69 @@ class ContourErrorEstimator:
         self.statistics.update(err)
         return err
 
+    def _verify(
+        self, x: float, y: float, best: tuple[int, float, float, int, float], evals: int, first: int
+    ) -> tuple[tuple[int, float, float, int, float], int]:
+        """Replace the window's best by any segment strictly closer, found through the grid.
+
+        The window covered the ``evals`` consecutive segments from ``first`` (wrapping round on a closed
+        path); those are not evaluated again.
+        """
+        geo = self._geo
+        n = geo.n
+        span = evals
+        grid = self._grid
+        x0, y0, inv, nx, ny, eps, cells = grid.lookup
+        # The usual case, inlined (it runs on every sample): the square lies inside one cell of the grid.
+        r = (best[1] + eps) * inv
+        fx = (x - x0) * inv
+        fy = (y - y0) * inv
+        ix = int(fx)
+        iy = int(fy)
+        if (
+            fx >= 0.0
+            and ix < nx
+            and fy >= 0.0
+            and iy < ny
+            and r < fx - ix < 1.0 - r
+            and r < fy - iy < 1.0 - r
+        ):
+            # Consecutive samples mostly stay in one cell with one window: keep what lies outside it.
+            key = (ix * ny + iy, first, span)
+            if key == self._outside_key:
+                outside = self._outside
+            else:
+                outside = tuple(j for j in cells.get(key[0], ()) if (j - first) % n >= span)
+                self._outside_key = key
+                self._outside = outside
+        else:
+            near = grid.segments_near(x, y, best[1], n)
+            if near is None:
+                self.full_searches += 1
+                full = geo.full_search(x, y)
+                # On a tie keep the window's segment, as the grid does: the hint stays where it was.
+                return (full if full[1] < best[1] else best), evals + n
+            outside = [j for j in near if (j - first) % n >= span]
+        segs = geo.segments
+        for j in outside:
+            d, s, where, left = segs[j].closest(x, y)
+            evals += 1
+            if d < best[1]:
+                best = (j, d, s, where, left)
+        return best, evals
+
     def _local_search(
         self, i0: int, s_hint: float, x: float, y: float
-    ) -> tuple[tuple[int, float, float, int, float], int, bool]:
-        """Search the segments within the window around segment ``i0``; flag a suspect result."""
+    ) -> tuple[tuple[int, float, float, int, float], int, int]:
+        """Search the segments within the window around segment ``i0``.
+
+        Returns
+        -------
+        best, evaluations, first
+            The closest segment found ``(index, distance, s_local, where, left)``, the number of segments
+            evaluated, and the index of the first of them: they are consecutive from there (wrapping round
+            on a closed path).
+        """
         geo = self._geo
         segs = geo.segments
         n = geo.n
@@ -495,7 +730,6 @@ class ContourErrorEstimator:
         # Forward: segments whose start lies within the window ahead of the hint.
         gap = cum[i0 + 1] - s_hint
         j = i0
-        fwd_edge = -1  # index of the last segment searched ahead, when the window (not the path) stopped us
         k = 0
         while evals < n:
             nj = j + 1
@@ -504,7 +738,6 @@ class ContourErrorEstimator:
                     break
                 nj = 0
             if gap > window or k >= cap:
-                fwd_edge = j
                 break
             j = nj
             k += 1
@@ -516,7 +749,6 @@ class ContourErrorEstimator:
         # Backward: segments whose end lies within the window behind the hint.
         gap = s_hint - cum[i0]
         j = i0
-        bwd_edge = -1
         k = 0
         while evals < n:
             nj = j - 1
@@ -525,7 +757,6 @@ class ContourErrorEstimator:
                     break
                 nj = n - 1
             if gap > window or k >= cap:
-                bwd_edge = j
                 break
             j = nj
             k += 1
@@ -534,11 +765,7 @@ class ContourErrorEstimator:
             if d < best[1]:
                 best = (j, d, s, where, left)
             gap += segs[j].length
-        bi, bd, _, bwhere, _ = best
-        suspect = evals < n and (
-            bd > window or (bi == fwd_edge and bwhere == _AT_END) or (bi == bwd_edge and bwhere == _AT_START)
-        )
-        return best, evals, suspect
+        return best, evals, j
 
 
 def contour_error_of_run(

@@ -1,0 +1,342 @@
+"""Issue #12 through the real machinery: ``|contour(k)| <= |r(k - d) - y(k)|`` on every tick.
+
+An engraving program of the kind CAM writes (letters cut one after another, ``G0`` rapids between them,
+a second line of text cut across the first) and a handful of generated programs
+(``src/contour_monitor/test/test_contour_bound.py``) run through the in-process engine; two of the
+generated runs are also recorded to MCAP and analysed back (``contour_monitor.analysis``), and one is
+fed to the monitor node. The reference ``r(k - d)`` lies on the commanded path, so its distance from
+the actual position bounds the distance to the path; each contour error is also checked against the
+distance to the nearest segment computed by brute force from the geometry.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cnc_bringup.engine import Engine
+from cnc_core.config import load_config
+from contour_monitor.analysis import errors_and_metrics, read_recording, recording_metrics
+from contour_monitor.mcap_writer import Ros2McapWriter
+
+
+def _load_core_tests():
+    """The generator and brute-force distance of the core's test (not on the path: loaded by file)."""
+    path = Path(__file__).resolve().parents[1] / "src/contour_monitor/test/test_contour_bound.py"
+    spec = importlib.util.spec_from_file_location("contour_bound_core_tests", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while the file executes
+    spec.loader.exec_module(module)
+    return module
+
+
+core = _load_core_tests()
+
+#: Rounding allowance (mm): positions pass mm -> m -> mm, below 100 mm.
+ROUNDING_MM = 1e-9
+STRATEGY = "zpetc+ppc+dc+ffric"
+
+
+def engraving_gcode() -> str:
+    """The letters HELOCNSXAB, 10 mm high, at F900; then LOL cut across the first five of them.
+
+    The kinds of join an engraving has: strokes ending on earlier strokes (H, E, A and B crossbars),
+    crossing strokes (X), full circles (O, second O), tangent arcs (S, B), rapids across cut letters.
+    """
+    out = ["%", "G21 G90 G17 G94", "F900"]
+
+    def g(code, x, y, i=None, j=None):
+        words = f"{code} X{x:.4f} Y{y:.4f}"
+        if i is not None:
+            words += f" I{i:.4f} J{j:.4f}"
+        out.append(words)
+
+    H, W = 10.0, 6.0
+    for n, ch in enumerate("HELOCNSXAB"):
+        b = 9.0 * n
+        if ch == "H":
+            g("G0", b, 0), g("G1", b, H), g("G0", b + W, H), g("G1", b + W, 0)
+            g("G0", b, H / 2), g("G1", b + W, H / 2)
+        elif ch == "E":
+            g("G0", b + W, H), g("G1", b, H), g("G1", b, 0), g("G1", b + W, 0)
+            g("G0", b, H / 2), g("G1", b + 0.8 * W, H / 2)
+        elif ch == "L":
+            g("G0", b, H), g("G1", b, 0), g("G1", b + W, 0)
+        elif ch == "O":
+            g("G0", b + W, H / 2), g("G3", b + W, H / 2, -W / 2, 0.0)
+        elif ch == "C":
+            r, cx, cy = 5.0, b + 5.0, 5.0
+            a0, a1 = math.radians(40.0), math.radians(320.0)
+            sx, sy = cx + r * math.cos(a0), cy + r * math.sin(a0)
+            g("G0", sx, sy), g("G3", cx + r * math.cos(a1), cy + r * math.sin(a1), cx - sx, cy - sy)
+        elif ch == "N":
+            g("G0", b, 0), g("G1", b, H), g("G1", b + W, 0), g("G1", b + W, H)
+        elif ch == "S":
+            g("G0", b + W, H), g("G1", b + W / 2, H)
+            g("G3", b + W / 2, H / 2, 0.0, -H / 4), g("G2", b + W / 2, 0, 0.0, -H / 4), g("G1", b, 0)
+        elif ch == "X":
+            g("G0", b, 0), g("G1", b + W, H), g("G0", b, H), g("G1", b + W, 0)
+        elif ch == "A":
+            g("G0", b, 0), g("G1", b + W / 2, H), g("G1", b + W, 0)
+            g("G0", b + 0.2 * W, 0.4 * H), g("G1", b + 0.8 * W, 0.4 * H)
+        elif ch == "B":
+            g("G0", b, 0), g("G1", b, H), g("G1", b + W / 2, H), g("G2", b + W / 2, H / 2, 0.0, -H / 4)
+            g("G1", b, H / 2), g("G0", b + W / 2, H / 2), g("G2", b + W / 2, 0, 0.0, -H / 4), g("G1", b, 0)
+    for n, ch in enumerate("LOL"):
+        b = 9.0 * n + 3.0
+        if ch == "L":
+            g("G0", b, H + 3), g("G1", b, -2), g("G1", b + W, -2)
+        else:
+            g("G0", b + W, 4), g("G3", b + W, 4, -W / 2, 0.0)
+    g("G0", 0, 0)
+    return "\n".join([*out, "M30", "%"]) + "\n"
+
+
+def _tracking_mm(reference_mm, position_mm, d):
+    """``|r(k - d) - y(k)|`` for ticks ``k >= d`` (mm)."""
+    return np.hypot(*(reference_mm[: len(reference_mm) - d] - position_mm[d:]).T)
+
+
+def assert_bounded_and_nearest(toolpath, reference_mm, position_mm, contour_mm, d, what):
+    """The bound on every tick from ``d`` on, and the distance to the nearest segment on every tick."""
+    excess = np.abs(contour_mm[d:]) - _tracking_mm(reference_mm, position_mm, d)
+    k = int(excess.argmax())
+    assert excess[k] <= ROUNDING_MM, (
+        f"{what}: |contour| exceeds |tracking| by {excess[k]:.3g} mm, tick {k + d}"
+    )
+    nearest = np.concatenate(
+        [
+            core.nearest_segment_distances(toolpath, chunk)[0].min(axis=1)
+            for chunk in np.array_split(position_mm, max(len(position_mm) // 4000, 1))
+        ]
+    )
+    miss = np.abs(np.abs(contour_mm) - nearest)
+    k = int(miss.argmax())
+    assert miss[k] <= ROUNDING_MM, (
+        f"{what}: tick {k}: |contour| {abs(contour_mm[k])}, nearest {nearest[k]} mm"
+    )
+
+
+@pytest.fixture(scope="module")
+def config():
+    return load_config()
+
+
+@pytest.fixture(scope="module")
+def engraving(config, tmp_path_factory):
+    path = tmp_path_factory.mktemp("engraving") / "engrave.ngc"
+    path.write_text(engraving_gcode())
+    return path, Engine(config, str(path), STRATEGY).run()
+
+
+def test_engraving_contour_error_is_bounded_by_tracking_error(engraving):
+    _, result = engraving
+    rec = result.record
+    d = result.delay_steps
+    assert d == 2
+    duration_s = (result.motion_end_tick - result.motion_start_tick) * result.sample_period_s
+    assert duration_s > 20.0  # the issue's program ran 22 s
+    for position, contour, what in (
+        (rec.feedback_position_mm, rec.contour_error_mm, "encoder"),
+        (rec.true_position_mm, rec.contour_error_true_mm, "true position"),
+    ):
+        assert_bounded_and_nearest(result.toolpath, rec.reference_mm, position, contour, d, what)
+    # The reported maximum (over ticks [start, end + d]) against the tracking vector's over those ticks.
+    first, last = result.motion_start_tick, result.motion_end_tick + d
+    tracking_um = 1e3 * _tracking_mm(rec.reference_mm, rec.feedback_position_mm, d)[first - d : last - d + 1]
+    assert result.metrics["contour_error_um"]["max"] <= tracking_um.max() + 1e-6
+    assert result.metrics["contour_error_um"]["rms"] <= math.sqrt(np.mean(tracking_um**2)) + 1e-6
+
+
+#: Generated programs through the engine: (seed, strategy); ppc+dc has no ZPETC delay (d = 0).
+GENERATED = [(0, STRATEGY), (1, STRATEGY), (2, "ppc+dc"), (3, STRATEGY), (4, "ppc+dc"), (5, STRATEGY)]
+
+
+@pytest.fixture(scope="module")
+def generated_runs(config, tmp_path_factory):
+    """Engine runs of the generated programs, once for this file's tests: ``{seed: (file, result)}``."""
+    directory = tmp_path_factory.mktemp("generated")
+    runs = {}
+    for seed, strategy in GENERATED:
+        path = directory / f"generated_{seed}.ngc"
+        path.write_text(core.random_program(seed).gcode())
+        runs[seed] = path, Engine(config, str(path), strategy).run()
+    return runs
+
+
+@pytest.mark.parametrize(("seed", "strategy"), GENERATED)
+def test_generated_programs_through_the_engine(generated_runs, seed, strategy):
+    _, result = generated_runs[seed]
+    rec = result.record
+    d = result.delay_steps
+    assert d == (2 if strategy.startswith("zpetc") else 0)
+    for position, contour, what in (
+        (rec.feedback_position_mm, rec.contour_error_mm, "encoder"),
+        (rec.true_position_mm, rec.contour_error_true_mm, "true position"),
+    ):
+        assert_bounded_and_nearest(
+            result.toolpath, rec.reference_mm, position, contour, d, f"seed {seed}, {what}"
+        )
+
+
+def _write_recording(path, result) -> None:
+    """The run as the graph publishes it (metres, stamps k · Ts): reference, feedback, true state, info."""
+    serialize = pytest.importorskip("rclpy.serialization").serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    rec = result.record
+    with Ros2McapWriter(path, compression=None) as w:
+        for name in ("/cnc/reference", "/drive/feedback", "/drive/true_state"):
+            w.add_topic(name, "sensor_msgs/msg/JointState")
+        w.add_topic("/cnc/program_info", "std_msgs/msg/String")
+        info = {
+            "sample_period_s": result.sample_period_s,
+            "motion_start_tick": result.motion_start_tick,
+            "motion_end_tick": result.motion_end_tick,
+            "num_samples": result.ticks,
+        }
+        w.write("/cnc/program_info", serialize(String(data=json.dumps(info))), 0)
+        rows = {
+            "/cnc/reference": (rec.reference_mm * 1e-3).tolist(),
+            "/drive/feedback": (rec.feedback_position_mm * 1e-3).tolist(),
+            "/drive/true_state": (rec.true_position_mm * 1e-3).tolist(),
+        }
+        msg = JointState(name=["x", "y"])
+        for k in range(result.ticks):
+            t = k * 1_000_000
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+            for name, values in rows.items():
+                msg.position = values[k]
+                w.write(name, serialize(msg), t)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_recording_analysed_back(generated_runs, tmp_path, seed):
+    _, result = generated_runs[seed]
+    d = result.delay_steps
+    path = tmp_path / "run.mcap"
+    _write_recording(path, result)
+    recording = read_recording(path)
+    _, e, e_true, _ = errors_and_metrics(
+        result.toolpath,
+        recording.reference_mm,
+        recording.feedback_position_mm,
+        recording.true_position_mm,
+        d,
+        result.motion_start_tick,
+        result.motion_end_tick,
+    )
+    for position, contour, what in (
+        (recording.feedback_position_mm, e, "encoder"),
+        (recording.true_position_mm, e_true, "true position"),
+    ):
+        assert_bounded_and_nearest(result.toolpath, recording.reference_mm, position, contour, d, what)
+    metrics = recording_metrics(path, result.toolpath, d)
+    first, last = result.motion_start_tick, result.motion_end_tick + d
+    tracking_um = 1e3 * _tracking_mm(recording.reference_mm, recording.feedback_position_mm, d)
+    assert metrics["contour_error_um"]["max"] <= tracking_um[first - d : last - d + 1].max() + 1e-6
+
+
+#: This test's ROS domain (the node tests of contour_monitor and cnc_interpolator use 60-79 each their own).
+MONITOR_DOMAIN = 77
+
+
+@pytest.mark.slow
+def test_monitor_node_on_a_generated_program(generated_runs, tmp_path):
+    pytest.importorskip("rclpy")
+    from geometry_msgs.msg import Vector3Stamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from cnc_ros.contract import reader_qos, topic
+    from cnc_ros.harness import NodeGraph
+
+    program, result = generated_runs[1]
+    rec = result.record
+    d = result.delay_steps
+    n = result.ticks
+    g = NodeGraph(MONITOR_DOMAIN, tmp_path)
+    try:
+        info_pub, ref_pub, fb_pub, true_pub = (
+            g.node.create_publisher(msg_type, name, topic(name).qos)
+            for msg_type, name in (
+                (String, "/cnc/program_info"),
+                (JointState, "/cnc/reference"),
+                (JointState, "/drive/feedback"),
+                (JointState, "/drive/true_state"),
+            )
+        )
+        contour: dict[int, tuple[float, float]] = {}
+        tracking: dict[int, tuple[float, float]] = {}
+
+        def tick(msg) -> int:
+            return round((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / 1_000_000)
+
+        outputs = [
+            g.node.create_subscription(
+                Vector3Stamped,
+                "/monitor/contour_error",
+                lambda m: contour.__setitem__(tick(m), (m.vector.x, m.vector.y)),
+                reader_qos("/monitor/contour_error", depth=n),
+            ),
+            g.node.create_subscription(
+                JointState,
+                "/monitor/tracking_error",
+                lambda m: tracking.__setitem__(tick(m), tuple(m.position)),
+                reader_qos("/monitor/tracking_error", depth=n),
+            ),
+        ]
+        info = {
+            "path": str(program),
+            "sample_period_s": result.sample_period_s,
+            "started": True,
+            "start_tick": 0,
+            "num_samples": n,
+            "motion_start_tick": result.motion_start_tick,
+            "motion_end_tick": result.motion_end_tick,
+        }
+        info_pub.publish(String(data=json.dumps(info)))
+        g.start("monitor", "-p", f"path:={program}", "-p", f"delay_steps:={d}")
+        pubs = (ref_pub, fb_pub, true_pub)
+        assert g.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 60.0)
+        assert g.spin_until(lambda: all(s.get_publisher_count() >= 1 for s in outputs), 60.0)
+
+        ref_m = (rec.reference_mm * 1e-3).tolist()
+        fb_m = (rec.feedback_position_mm * 1e-3).tolist()
+        true_m = (rec.true_position_mm * 1e-3).tolist()
+        for k in range(n):
+            for pub, rows in ((ref_pub, ref_m), (fb_pub, fb_m), (true_pub, true_m)):
+                m = JointState(name=["x", "y"], position=rows[k], velocity=[0.0, 0.0])
+                m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+                pub.publish(m)
+            if k % 100 == 99:
+                # Keep within the publishers' history: wait until the monitor is a few hundred ticks behind.
+                assert g.spin_until(lambda k=k: len(contour) > k - 500, 60.0), (k, len(contour))
+        assert g.spin_until(lambda: len(contour) >= n and len(tracking) >= n - d, 60.0), (
+            len(contour),
+            len(tracking),
+        )
+    finally:
+        g.close()
+
+    assert sorted(contour) == list(range(n)) and sorted(tracking) == list(range(d, n))
+    e = np.array([contour[k] for k in range(n)]) * 1e3  # mm: encoder, true position
+    t = np.array([tracking[k] for k in range(d, n)]) * 1e3
+    # Against the monitor's own tracking error r(k - d) - y(k), the same inputs in the same units.
+    excess = np.abs(e[d:, 0]) - np.hypot(*t.T)
+    k = int(excess.argmax())
+    assert excess[k] <= ROUNDING_MM, (
+        f"monitor: |contour| exceeds its |tracking| by {excess[k]:.3g} mm, tick {k + d}"
+    )
+    fb = np.array(fb_m) * 1e3
+    true = np.array(true_m) * 1e3
+    ref = np.array(ref_m) * 1e3
+    assert_bounded_and_nearest(result.toolpath, ref, fb, e[:, 0], d, "monitor, encoder")
+    assert_bounded_and_nearest(result.toolpath, ref, true, e[:, 1], d, "monitor, true position")
