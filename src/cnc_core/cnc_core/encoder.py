@@ -15,7 +15,8 @@ Encoder
 
 Tachometer
     Measured velocity = true motor velocity + zero-mean Gaussian noise of variance
-    0.05 (rad/s)**2 (the ``Rw~`` of Eq. 4), drawn from the caller's numpy Generator.
+    0.05 (rad/s)**2 (the ``Rw~`` of Eq. 4), drawn from the caller's numpy Generator. The plant draws the
+    noise of tick k when it samples tick k and adds it to whatever true velocity it then holds.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import math
 
 import numpy as np
 
-__all__ = ["encoder_count", "encoder_position_mm", "tachometer_sample_rad_s"]
+__all__ = ["encoder_count", "encoder_position_mm", "tachometer_noise_rad_s"]
 
 
 def encoder_count(position_mm: float, counts_per_rev: int, screw_pitch_mm: float) -> int:
@@ -67,15 +68,11 @@ def encoder_position_mm(position_mm: float, counts_per_rev: int, screw_pitch_mm:
     return encoder_count(position_mm, counts_per_rev, screw_pitch_mm) * screw_pitch_mm / counts_per_rev
 
 
-def tachometer_sample_rad_s(
-    velocity_rad_s: float, noise_variance_rad2_s2: float, rng: np.random.Generator
-) -> float:
-    """Return one tachometer reading: true velocity plus Gaussian noise.
+def tachometer_noise_rad_s(noise_variance_rad2_s2: float, rng: np.random.Generator) -> float:
+    """Return one sample of the tachometer's noise (the reading is the true velocity plus it).
 
     Parameters
     ----------
-    velocity_rad_s : float
-        True motor velocity, rad/s.
     noise_variance_rad2_s2 : float
         Noise variance, (rad/s)**2 (0.05 in the paper).
     rng : numpy.random.Generator
@@ -84,6 +81,6 @@ def tachometer_sample_rad_s(
     Returns
     -------
     float
-        ``velocity_rad_s + sqrt(noise_variance) * N(0, 1)``.
+        ``sqrt(noise_variance) * N(0, 1)``, rad/s.
     """
-    return velocity_rad_s + math.sqrt(noise_variance_rad2_s2) * float(rng.standard_normal())
+    return math.sqrt(noise_variance_rad2_s2) * float(rng.standard_normal())

@@ -12,8 +12,8 @@ The negative-side parameters are negative numbers, exactly as printed in Section
 The friction starts at the static value at rest and decays (Stribeck) towards the Coulomb value.
 
 In the plant the viscous term ``Tvisc w`` is the ``B w`` of the linear axis dynamics
-(``B = viscous_friction_nm_s_per_rad``, equal to Tvisc in the paper), so the functions here omit it by
-default and take it as an option only to evaluate the complete Eq. 32 curve.
+(``B = viscous_friction_nm_s_per_rad``, equal to Tvisc in the paper), and in the servo's friction
+feedforward (Eq. 33) it is left out too, so the functions here omit it.
 
 Sign convention: a positive ``Tf`` opposes positive motion (``J dw/dt = Kt i - B w - Tf(w) - T_load``).
 """
@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from functools import cached_property
+from math import exp, expm1
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
+__all__ = ["Branch", "FrictionParameters", "branch_friction_nm", "branch_torque_nm"]
 
-__all__ = ["FrictionParameters", "branch_friction_nm", "friction_torque_nm"]
+#: The constants of one branch of Eq. 32: ``(T±stat, 1/Ω1±, T±coul, 1/Ω2±)`` in N·m, s/rad, N·m, s/rad.
+Branch = tuple[float, float, float, float]
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,28 @@ class FrictionParameters:
         if self.stribeck_velocity_negative_rad_s >= 0.0 or self.coulomb_velocity_negative_rad_s >= 0.0:
             raise ValueError("Ω1- and Ω2- must be < 0 (negative numbers, as printed in Eq. 32)")
 
+    def branch(self, direction: int) -> Branch:
+        """The constants :func:`branch_torque_nm` takes for the ``w > 0`` (+1) or ``w < 0`` (-1) branch."""
+        return self._branches[0] if direction > 0 else self._branches[1]
+
+    @cached_property
+    def _branches(self) -> tuple[Branch, Branch]:
+        # Reciprocals once: the plant evaluates Eq. 32 every sub-step, a multiplication instead of a division.
+        return (
+            (
+                self.static_positive_nm,
+                1.0 / self.stribeck_velocity_positive_rad_s,
+                self.coulomb_positive_nm,
+                1.0 / self.coulomb_velocity_positive_rad_s,
+            ),
+            (
+                self.static_negative_nm,
+                1.0 / self.stribeck_velocity_negative_rad_s,
+                self.coulomb_negative_nm,
+                1.0 / self.coulomb_velocity_negative_rad_s,
+            ),
+        )
+
     @classmethod
     def frictionless(cls) -> FrictionParameters:
         """Return parameters with zero static and Coulomb friction (unit velocities, then irrelevant)."""
@@ -88,16 +112,41 @@ class FrictionParameters:
         return cls(**{f.name: mapping[f.name] for f in fields(cls)})
 
 
+def branch_torque_nm(velocity_rad_s: float, branch: Branch) -> float:
+    """Eq. 32 without the viscous term on one branch: the one definition the plant and the servo call.
+
+    ``T±stat exp(-w/Ω1±) + T±coul (1 - exp(-w/Ω2±))``, with ``expm1`` so that the Coulomb term keeps
+    its relative accuracy at small ``w``. The plant calls it every sub-step, hence the constants come
+    prepared (:meth:`FrictionParameters.branch`).
+
+    Parameters
+    ----------
+    velocity_rad_s : float
+        Motor velocity w, rad/s. Evaluated with the branch's formula whatever its sign; at 0 the branch
+        gives its static value T±stat (the ``w -> 0±`` limit).
+    branch : Branch
+        The branch's constants ``(T±stat, 1/Ω1±, T±coul, 1/Ω2±)``.
+
+    Returns
+    -------
+    float
+        Friction torque, N·m (positive opposes positive motion).
+    """
+    static_nm, inv_stribeck_s_per_rad, coulomb_nm, inv_coulomb_s_per_rad = branch
+    return static_nm * exp(-velocity_rad_s * inv_stribeck_s_per_rad) - coulomb_nm * expm1(
+        -velocity_rad_s * inv_coulomb_s_per_rad
+    )
+
+
 def branch_friction_nm(direction: int, velocity_rad_s: float, params: FrictionParameters) -> float:
-    """Evaluate one branch of Eq. 32 (without the viscous term) for a scalar velocity.
+    """Eq. 32 (without the viscous term) on the branch of ``direction`` (+1: ``w > 0``, -1: ``w < 0``).
 
     Parameters
     ----------
     direction : int
         +1 for the ``w > 0`` branch, -1 for the ``w < 0`` branch.
     velocity_rad_s : float
-        Motor velocity, rad/s. Evaluated with the chosen branch's formula whatever its sign; at 0 the
-        branch gives its static value T±stat (the ``w -> 0±`` limit).
+        Motor velocity, rad/s (see :func:`branch_torque_nm`).
     params : FrictionParameters
         Eq. 32 parameters.
 
@@ -106,51 +155,5 @@ def branch_friction_nm(direction: int, velocity_rad_s: float, params: FrictionPa
     float
         Friction torque, N·m.
     """
-    w = velocity_rad_s
-    p = params
-    if direction > 0:
-        return p.static_positive_nm * math.exp(
-            -w / p.stribeck_velocity_positive_rad_s
-        ) + p.coulomb_positive_nm * (-math.expm1(-w / p.coulomb_velocity_positive_rad_s))
-    return p.static_negative_nm * math.exp(
-        -w / p.stribeck_velocity_negative_rad_s
-    ) + p.coulomb_negative_nm * (-math.expm1(-w / p.coulomb_velocity_negative_rad_s))
-
-
-def friction_torque_nm(
-    velocity_rad_s: ArrayLike, params: FrictionParameters, viscous_nm_s_per_rad: float = 0.0
-) -> float | NDArray[np.float64]:
-    """Evaluate the Eq. 32 friction curve (vectorised).
-
-    Parameters
-    ----------
-    velocity_rad_s : array_like
-        Motor velocity, rad/s.
-    params : FrictionParameters
-        Eq. 32 parameters.
-    viscous_nm_s_per_rad : float, optional
-        Tvisc of Eq. 32, N·m·s/rad. Default 0: the plant applies the viscous torque ``B w`` in its linear
-        dynamics, so the curve of the nonlinear part alone is returned. Pass Tvisc (0.0321 / 0.0287 for x / y)
-        to get the complete curve of Eq. 32.
-
-    Returns
-    -------
-    float or ndarray
-        Friction torque, N·m (a float for scalar input). At exactly ``w = 0`` the friction is not a function
-        of velocity (stiction: it balances the applied torque up to T±stat) and 0.0 is returned.
-    """
-    w = np.asarray(velocity_rad_s, dtype=float)
-    p = params
-    # Evaluate each branch only where it applies, to avoid overflow of the other branch's exponentials.
-    wp = np.where(w > 0.0, w, 0.0)
-    wn = np.where(w < 0.0, w, 0.0)
-    pos = p.static_positive_nm * np.exp(
-        -wp / p.stribeck_velocity_positive_rad_s
-    ) - p.coulomb_positive_nm * np.expm1(-wp / p.coulomb_velocity_positive_rad_s)
-    neg = p.static_negative_nm * np.exp(
-        -wn / p.stribeck_velocity_negative_rad_s
-    ) - p.coulomb_negative_nm * np.expm1(-wn / p.coulomb_velocity_negative_rad_s)
-    out = np.where(w > 0.0, pos, np.where(w < 0.0, neg, 0.0)) + viscous_nm_s_per_rad * w
-    if out.ndim == 0:
-        return float(out)
-    return out
+    # The branches straight from the cache, not through branch(): the servo calls this every tick.
+    return branch_torque_nm(velocity_rad_s, params._branches[0 if direction > 0 else 1])

@@ -1,21 +1,8 @@
 """Feed-drive plant emulation: DAC, amplifier, motor, ball screw, Stribeck friction, encoder and tachometer.
 
-Pure Python + numpy core (no rclpy): :mod:`~cnc_core.dac`, :mod:`~cnc_core.friction`,
-:mod:`~cnc_core.encoder`, :mod:`~drive_plant_sim.cutting`, :mod:`~drive_plant_sim.drive`.
+Pure Python core (no rclpy): :mod:`~drive_plant_sim.drive` (the axes and the multi-axis plant, on the
+shared physics of :mod:`cnc_core.dac`, :mod:`cnc_core.friction` and :mod:`cnc_core.encoder`),
+:mod:`~drive_plant_sim.cutting` (the milling load of Section 5.2), :mod:`~drive_plant_sim.build` (the
+plant from a machine configuration) and :mod:`~drive_plant_sim.ticking` (the plant node's tick
+bookkeeping). The ROS 2 node is :mod:`~drive_plant_sim.plant_node`.
 """
-
-from cnc_core.dac import quantise_dac
-from cnc_core.friction import FrictionParameters, friction_torque_nm
-from drive_plant_sim.cutting import CuttingForceModel, CuttingParameters
-from drive_plant_sim.drive import AxisDrive, DriveParameters, DrivePlant
-
-__all__ = [
-    "AxisDrive",
-    "CuttingForceModel",
-    "CuttingParameters",
-    "DriveParameters",
-    "DrivePlant",
-    "FrictionParameters",
-    "friction_torque_nm",
-    "quantise_dac",
-]

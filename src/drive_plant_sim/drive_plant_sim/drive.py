@@ -42,11 +42,10 @@ Stick-slip (stiction with zero-crossing event detection)
 Read-outs (after a step: over / at the end of the last period)
     ``applied_command_v`` (DAC output), ``current_a``, ``motor_torque_nm``, ``true_position_mm``,
     ``true_velocity_rad_s``, ``measured_position_mm`` / ``measured_count`` (encoder),
-    ``measured_velocity_rad_s`` (tachometer), ``friction_torque_nm`` (period average of the static + Coulomb
-    friction actually applied, which while stuck is the balancing torque), ``load_torque_nm``,
-    ``disturbance_torque_nm`` = friction + load (period average; the viscous ``B w`` is not included, it is
-    part of the nominal model of Eq. 2), ``disturbance_v`` = that torque over ``Ka Kt`` (the paper's d, volts
-    at the amplifier input).
+    ``measured_velocity_rad_s`` (tachometer), ``load_torque_nm``, ``disturbance_torque_nm`` = friction +
+    load, period averages: the static + Coulomb friction actually applied (while stuck, the balancing
+    torque) plus the load; the viscous ``B w`` is not included, it is part of the nominal model of Eq. 2.
+    Over ``Ka Kt`` it is the paper's d, volts at the amplifier input, that the servo estimates.
 """
 
 from __future__ import annotations
@@ -57,8 +56,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from cnc_core.dac import dac_step_v, quantise_dac
-from cnc_core.friction import FrictionParameters
+from cnc_core.dac import quantise_dac
+from cnc_core.encoder import encoder_count, encoder_position_mm, tachometer_noise_rad_s
+from cnc_core.friction import FrictionParameters, branch_torque_nm
 from drive_plant_sim.cutting import CuttingForceModel
 
 __all__ = ["AxisDrive", "DriveParameters", "DrivePlant", "zoh_coefficients"]
@@ -144,11 +144,6 @@ class DriveParameters:
     def encoder_resolution_mm(self) -> float:
         """Table travel of one encoder count, mm (2.441e-3 mm for 10 mm / 4096)."""
         return self.screw_pitch_mm / self.encoder_counts_per_rev
-
-    @property
-    def dac_step_v(self) -> float:
-        """DAC quantisation step, V."""
-        return dac_step_v(self.dac_bits, self.dac_range_v)
 
     @classmethod
     def from_mapping(cls, mapping: Mapping) -> DriveParameters:
@@ -269,12 +264,11 @@ class AxisDrive:
         self._fast_velocity = math.inf if fast_velocity_factor is None else fast_velocity_factor * slowest
         self._ts_pos = f.static_positive_nm
         self._ts_neg = f.static_negative_nm
-        # Eq. 32 branch constants: (T_stat, 1/Ω1, T_coul, 1/Ω2) for w > 0 and w < 0.
-        self._fp = (f.static_positive_nm, 1.0 / f.stribeck_velocity_positive_rad_s, f.coulomb_positive_nm,
-                    1.0 / f.coulomb_velocity_positive_rad_s)  # fmt: skip
-        self._fn = (f.static_negative_nm, 1.0 / f.stribeck_velocity_negative_rad_s, f.coulomb_negative_nm,
-                    1.0 / f.coulomb_velocity_negative_rad_s)  # fmt: skip
-        self._tach_sigma = math.sqrt(p.tachometer_noise_variance_rad2_s2)
+        self._fp = f.branch(1)
+        self._fn = f.branch(-1)
+        self._tach_variance = p.tachometer_noise_variance_rad2_s2
+        self._dac_bits = p.dac_bits
+        self._dac_range_v = p.dac_range_v
         self._ka = p.amplifier_gain_a_per_v
         self._kt = p.torque_constant_nm_per_a
         self._ilim = p.current_limit_a
@@ -288,7 +282,7 @@ class AxisDrive:
         self._friction = 0.0
         self._load = 0.0
         self.set_position_mm(initial_position_mm)
-        self._tach_noise = self._tach_sigma * float(self._rng.standard_normal())
+        self._tach_noise = tachometer_noise_rad_s(self._tach_variance, self._rng)
 
     # ------------------------------------------------------------------ state setting
     def set_position_mm(self, position_mm: float, velocity_rad_s: float = 0.0) -> None:
@@ -306,6 +300,11 @@ class AxisDrive:
     def step(self, command_v: float, load_torque_nm: float = 0.0) -> None:
         """Advance one servo period with the command held (ZOH), then sample the sensors.
 
+        The per-tick hot path of the plant (engine and node, every axis, every tick), hence one function
+        of locals: the sub-steps, zero crossings and breakaway of the module docstring written out, Eq. 32
+        called from :func:`cnc_core.friction.branch_torque_nm`, the DAC from :mod:`cnc_core.dac` and the
+        tachometer noise from :mod:`cnc_core.encoder`.
+
         Parameters
         ----------
         command_v : float
@@ -314,7 +313,7 @@ class AxisDrive:
             External load torque at the motor shaft over this period, N·m, positive opposing positive motion
             (e.g. a cutting force F on the axis gives ``-F rg``).
         """
-        u = quantise_dac(command_v, self.params.dac_bits, self.params.dac_range_v)
+        u = quantise_dac(command_v, self._dac_bits, self._dac_range_v)
         i = self._ka * u
         ilim = self._ilim
         if i > ilim:
@@ -324,18 +323,7 @@ class AxisDrive:
         tm = self._kt * i
         load = float(load_torque_nm)
         T = tm - load
-        ts_pos = self._ts_pos
-        ts_neg = self._ts_neg
-        h = self._h
-        E = self._E
-        P = self._P
-        G = self._G
-        Q = self._Q
-        E2 = self._E2
-        P2 = self._P2
-        eps = self.stick_velocity_rad_s
-        exp = math.exp
-        expm1 = math.expm1
+        friction = branch_torque_nm
         w = self._w
         th = 0.0  # motor angle travelled in this period, rad
         fint = 0.0  # integral of the friction torque over the period, N·m·s
@@ -345,10 +333,10 @@ class AxisDrive:
             # Far from zero velocity the friction of Eq. 32 is smooth and nearly constant (its exponentials
             # are below e^-fast_velocity_factor), so one midpoint step over the whole period is as accurate
             # as the sub-steps, which are needed only near rest, reversal and breakaway.
-            cs, c1, cc, c2 = self._fp if w > 0.0 else self._fn
-            f0 = cs * exp(-w * c1) - cc * expm1(-w * c2)
+            branch = self._fp if w > 0.0 else self._fn
+            f0 = friction(w, branch)
             wm = self._E2f * w + self._P2f * (T - f0)
-            f1 = cs * exp(-wm * c1) - cc * expm1(-wm * c2)
+            f1 = friction(wm, branch)
             F = T - f1
             wn = self._Ef * w + self._Pf * F
             if wn > wf if w > 0.0 else wn < -wf:
@@ -356,46 +344,57 @@ class AxisDrive:
                 w = wn
                 fint = f1 * self.sample_period_s
                 substeps = 0
-        for _ in range(substeps):
-            if -eps < w < eps:
-                if ts_neg <= T <= ts_pos:
-                    w = 0.0  # stuck: friction balances the applied torque
-                    fint += T * h
+        if substeps:
+            ts_pos = self._ts_pos
+            ts_neg = self._ts_neg
+            h = self._h
+            E = self._E
+            P = self._P
+            G = self._G
+            Q = self._Q
+            E2 = self._E2
+            P2 = self._P2
+            eps = self.stick_velocity_rad_s
+            for _ in range(substeps):
+                if -eps < w < eps:
+                    if ts_neg <= T <= ts_pos:
+                        w = 0.0  # stuck: friction balances the applied torque
+                        fint += T * h
+                        continue
+                    w = 0.0
+                    s = 1.0 if T > 0.0 else -1.0
+                else:
+                    s = 1.0 if w > 0.0 else -1.0
+                branch = self._fp if s > 0.0 else self._fn
+                f0 = friction(w, branch)
+                wm = E2 * w + P2 * (T - f0)
+                if s * wm < 0.0:
+                    wm = 0.0
+                f1 = friction(wm, branch)
+                F = T - f1
+                wn = E * w + P * F
+                if s * wn > 0.0:
+                    th += G * w + Q * F
+                    w = wn
+                    fint += f1 * h
                     continue
+                # The velocity reaches zero inside this sub-step: advance exactly to the crossing instant.
+                tstar = self._zero_crossing_time(w, F)
+                _, _, Gt, Qt = zoh_coefficients(self._J, self._B, tstar)
+                th += Gt * w + Qt * F
+                fint += f1 * tstar
+                rest = h - tstar
                 w = 0.0
-                s = 1.0 if T > 0.0 else -1.0
-            else:
-                s = 1.0 if w > 0.0 else -1.0
-            cs, c1, cc, c2 = self._fp if s > 0.0 else self._fn
-            f0 = cs * exp(-w * c1) - cc * expm1(-w * c2)
-            wm = E2 * w + P2 * (T - f0)
-            if s * wm < 0.0:
-                wm = 0.0
-            f1 = cs * exp(-wm * c1) - cc * expm1(-wm * c2)
-            F = T - f1
-            wn = E * w + P * F
-            if s * wn > 0.0:
-                th += G * w + Q * F
-                w = wn
-                fint += f1 * h
-                continue
-            # The velocity reaches zero inside this sub-step: advance exactly to the crossing instant.
-            tstar = self._zero_crossing_time(w, F)
-            _, _, Gt, Qt = zoh_coefficients(self._J, self._B, tstar)
-            th += Gt * w + Qt * F
-            fint += f1 * tstar
-            rest = h - tstar
-            w = 0.0
-            if ts_neg <= T <= ts_pos:
-                fint += T * rest  # sticks for the rest of the sub-step
-                continue
-            # Breakaway in the direction of the applied torque, from that side's static friction.
-            f2 = ts_pos if T > 0.0 else ts_neg
-            F2 = T - f2
-            _, Pr, _, Qr = zoh_coefficients(self._J, self._B, rest)
-            th += Qr * F2
-            w = Pr * F2
-            fint += f2 * rest
+                if ts_neg <= T <= ts_pos:
+                    fint += T * rest  # sticks for the rest of the sub-step
+                    continue
+                # Breakaway in the direction of the applied torque, from that side's static friction.
+                f2 = ts_pos if T > 0.0 else ts_neg
+                F2 = T - f2
+                _, Pr, _, Qr = zoh_coefficients(self._J, self._B, rest)
+                th += Qr * F2
+                w = Pr * F2
+                fint += f2 * rest
         self._w = w
         self._x += self._rg * th
         self._u = u
@@ -404,7 +403,7 @@ class AxisDrive:
         self._load = load
         self._friction = fint / self.sample_period_s
         # Sample the feedback of the next tick at the end of the period.
-        self._tach_noise = self._tach_sigma * float(self._rng.standard_normal())
+        self._tach_noise = tachometer_noise_rad_s(self._tach_variance, self._rng)
 
     def _zero_crossing_time(self, w0: float, F: float) -> float:
         """Time, within one sub-step, at which ``J dw/dt = F - B w`` brings ``w0`` to zero (F opposes w0)."""
@@ -454,22 +453,17 @@ class AxisDrive:
     @property
     def measured_count(self) -> int:
         """Encoder count at the current instant (``floor(x counts_per_rev / pitch)``)."""
-        return math.floor(self._x * self._enc_cpr / self._pitch)
+        return encoder_count(self._x, self._enc_cpr, self._pitch)
 
     @property
     def measured_position_mm(self) -> float:
         """Encoder-measured table position at the current instant, mm (a multiple of one count)."""
-        return self.measured_count * self._pitch / self._enc_cpr
+        return encoder_position_mm(self._x, self._enc_cpr, self._pitch)
 
     @property
     def measured_velocity_rad_s(self) -> float:
         """Tachometer reading at the current instant: true velocity plus the sampled noise, rad/s."""
         return self._w + self._tach_noise
-
-    @property
-    def friction_torque_nm(self) -> float:
-        """Static + Coulomb friction torque averaged over the last period, N·m (viscous ``B w`` excluded)."""
-        return self._friction
 
     @property
     def load_torque_nm(self) -> float:
@@ -480,11 +474,6 @@ class AxisDrive:
     def disturbance_torque_nm(self) -> float:
         """Total disturbance torque (friction + load) averaged over the last period, N·m."""
         return self._friction + self._load
-
-    @property
-    def disturbance_v(self) -> float:
-        """The disturbance expressed at the amplifier input, ``disturbance_torque_nm / (Ka Kt)``, V."""
-        return (self._friction + self._load) / (self._ka * self._kt)
 
 
 class DrivePlant:
@@ -512,8 +501,6 @@ class DrivePlant:
     ----------
     tick : int
         Index k of the current feedback instant ``k Ts`` (0 after construction, +1 per :meth:`step`).
-    cutting_enabled : bool
-        Switches the cutting disturbance on/off at run time (True when a model is given).
     """
 
     def __init__(
@@ -534,8 +521,9 @@ class DrivePlant:
         }
         self.tick = 0
         self.cutting = cutting
-        self.cutting_enabled = cutting is not None
         if cutting is not None:
+            if len(cutting_axes) != 2:
+                raise ValueError(f"cutting needs the two axes of the feed plane, got {tuple(cutting_axes)!r}")
             for name in cutting_axes:
                 if name not in self._axes:
                     raise ValueError(f"cutting axis {name!r} is not a plant axis")
@@ -546,11 +534,6 @@ class DrivePlant:
     def axis_names(self) -> tuple[str, ...]:
         """Axis names in stepping order."""
         return tuple(self._axes)
-
-    @property
-    def axes(self) -> Mapping[str, AxisDrive]:
-        """The axis models by name (read-outs live on them)."""
-        return self._axes
 
     def __getitem__(self, name: str) -> AxisDrive:
         return self._axes[name]
@@ -570,34 +553,27 @@ class DrivePlant:
         for name, value in positions_mm.items():
             self._axes[name].set_position_mm(value)
 
-    def step(
-        self, commands_v: Mapping[str, float], load_torques_nm: Mapping[str, float] | None = None
-    ) -> None:
+    def step(self, commands_v: Mapping[str, float]) -> None:
         """Apply u(k) of every axis over ``[k Ts, (k+1) Ts)`` and sample the feedback of tick k+1.
 
         Parameters
         ----------
         commands_v : Mapping[str, float]
             Command of every axis, V (a missing axis raises KeyError: lockstep needs all of them).
-        load_torques_nm : Mapping[str, float] or None, optional
-            Extra external load torques by axis, N·m (added to the cutting load).
         """
-        loads = {name: 0.0 for name in self._axes}
-        if load_torques_nm:
-            for name, value in load_torques_nm.items():
-                if name not in loads:
-                    raise KeyError(f"unknown axis {name!r}")
-                loads[name] += float(value)
-        if self.cutting is not None and self.cutting_enabled:
-            ax, ay = (self._axes[n] for n in self.cutting_axes)
+        axes = self._axes
+        if self.cutting is None:
+            for name, axis in axes.items():
+                axis.step(commands_v[name])
+        else:
+            ax, ay = (axes[n] for n in self.cutting_axes)
             fx, fy = self.cutting.axis_forces_n(
                 self.time_s, (ax.true_table_velocity_mm_s, ay.true_table_velocity_mm_s), self.sample_period_s
             )
+            loads = dict.fromkeys(axes, 0.0)
             loads[self.cutting_axes[0]] -= fx * ax.params.rg_m_per_rad
             loads[self.cutting_axes[1]] -= fy * ay.params.rg_m_per_rad
             self._cutting_forces_n = (fx, fy)
-        else:
-            self._cutting_forces_n = (0.0, 0.0)
-        for name, axis in self._axes.items():
-            axis.step(commands_v[name], loads[name])
+            for name, axis in axes.items():
+                axis.step(commands_v[name], loads[name])
         self.tick += 1
