@@ -8,7 +8,7 @@ from cnc_core.config import MachineConfig
 from drive_plant_sim.cutting import CuttingForceModel, CuttingParameters, immersion_angles_rad
 from drive_plant_sim.drive import DriveParameters, DrivePlant
 
-__all__ = ["cutting_parameters", "drive_parameters", "drive_plant"]
+__all__ = ["cutting_parameters", "drive_parameters", "drive_plant", "initial_positions_mm"]
 
 
 def drive_parameters(config: MachineConfig, axis: str) -> DriveParameters:
@@ -45,3 +45,18 @@ def drive_plant(config: MachineConfig, axes: Sequence[str], seed: int, cutting: 
         cutting=CuttingForceModel(cutting_parameters(config)) if cutting else None,
         cutting_axes=tuple(axes),
     )
+
+
+def initial_positions_mm(axes: Sequence[str], positions_m: Sequence[float]) -> dict[str, float]:
+    """Table positions at tick 0 (mm) from the plant's ``initial_positions_m`` (m, in ``axes`` order).
+
+    An empty ``positions_m`` places every axis at 0; any other length than one per axis is refused.
+    """
+    if not positions_m:
+        return dict.fromkeys(axes, 0.0)
+    if len(positions_m) != len(axes):
+        raise ValueError(
+            f"parameter initial_positions_m: {len(positions_m)} value(s) for the {len(axes)} axes "
+            f"{', '.join(axes)} (give one per axis, or none for all at 0)"
+        )
+    return {a: x_m * 1e3 for a, x_m in zip(axes, positions_m, strict=True)}

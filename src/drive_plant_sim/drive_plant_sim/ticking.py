@@ -1,0 +1,280 @@
+"""The plant node's tick bookkeeping, without rclpy (docs/node_graph.md, "Time").
+
+:class:`StartGate` decides when tick 0 may go out: every peer matched, and for a settle time already,
+and says every few seconds what it still waits for. :class:`LockstepTicks` holds the commands of tick k
+as they come in, says when every axis' command is there, advances, stops after ``ticks`` and names what
+is missing when the peer timeout runs out. :class:`WallClockTicks` applies the newest command at each
+wall-timer tick and keeps the tick-period and deadline statistics. The node
+(:mod:`drive_plant_sim.plant_node`) gives them the times and peer counts and does the ROS side.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["LockstepTicks", "StartGate", "WallClockTicks", "tick_book"]
+
+
+def _command_topic(axis: str) -> str:
+    return f"/axis_{axis}/command (axis {axis})"
+
+
+class StartGate:
+    """Whether tick 0 may go out, what is still missing, and when to say so.
+
+    Parameters
+    ----------
+    axes : Sequence[str]
+        The plant's axes: each needs a command publisher (its servo).
+    wait_for_subscribers : int
+        ``/drive/feedback`` readers needed (0: one per axis, the servos). Those beyond the servos (a
+        monitor, a recorder) read the true state too: ``/drive/true_state`` needs as many readers.
+    startup_timeout_s : float
+        A peer still missing this long after the first poll is a fault (0: wait for ever).
+    settle_s : float, optional
+        How long every peer must have been matched before tick 0: a reader that has not yet matched the
+        plant's writer at its own end drops what it is sent (volatile), and a servo that misses tick 0
+        stalls the run.
+    report_period_s : float, optional
+        While a peer is missing, what is missing is reported at the first poll and then this often.
+    """
+
+    def __init__(
+        self,
+        axes: Sequence[str],
+        wait_for_subscribers: int,
+        startup_timeout_s: float,
+        settle_s: float = 0.3,
+        report_period_s: float = 3.0,
+    ) -> None:
+        self.axes = tuple(axes)
+        self.feedback_readers = wait_for_subscribers or len(self.axes)
+        self.true_state_readers = max(self.feedback_readers - len(self.axes), 0)
+        self.startup_timeout_s = startup_timeout_s
+        self.settle_s = settle_s
+        self.report_period_s = report_period_s
+        self._first_poll_s: float | None = None
+        self._matched_since_s: float | None = None
+        self._next_report_s: float | None = None
+
+    def describe(self) -> str:
+        """What the gate waits for, in one line."""
+        return (
+            f"{self.feedback_readers} /drive/feedback reader(s), {self.true_state_readers} /drive/true_state "
+            f"reader(s) and a publisher of " + ", ".join(_command_topic(a) for a in self.axes)
+        )
+
+    def missing(
+        self, feedback_readers: int, true_state_readers: int, command_publishers: Mapping[str, int]
+    ) -> list[str]:
+        """What is not matched yet, given the matched counts (empty when every peer is there)."""
+        out = []
+        if feedback_readers < self.feedback_readers:
+            out.append(f"/drive/feedback readers {feedback_readers}/{self.feedback_readers}")
+        if true_state_readers < self.true_state_readers:
+            out.append(f"/drive/true_state readers {true_state_readers}/{self.true_state_readers}")
+        out += [f"a publisher of {_command_topic(a)}" for a in self.axes if command_publishers[a] < 1]
+        return out
+
+    def poll(self, missing: Sequence[str], now_s: float) -> tuple[bool, str | None]:
+        """Note what is ``missing`` at ``now_s``; return (tick 0 may go out, a line to log or None)."""
+        if self._first_poll_s is None:
+            self._first_poll_s = self._next_report_s = now_s
+        if missing:
+            self._matched_since_s = None
+            if now_s < self._next_report_s:
+                return False, None
+            self._next_report_s = now_s + self.report_period_s
+            waited_s = now_s - self._first_poll_s
+            return False, f"waiting for peers ({waited_s:.0f} s): missing " + "; ".join(missing)
+        if self._matched_since_s is None:
+            self._matched_since_s = now_s
+        return now_s - self._matched_since_s >= self.settle_s, None
+
+    def timed_out(self, now_s: float) -> bool:
+        """A peer has been missing for longer than ``startup_timeout_s`` (never when it is 0)."""
+        return (
+            self.startup_timeout_s > 0.0
+            and self._first_poll_s is not None
+            and self._matched_since_s is None
+            and now_s - self._first_poll_s > self.startup_timeout_s
+        )
+
+
+class LockstepTicks:
+    """Lockstep: tick k advances when u(k) of every axis is in; ``ticks`` ticks, then finished.
+
+    Parameters
+    ----------
+    axes : Sequence[str]
+        Every axis whose command tick k needs.
+    ticks : int
+        Ticks to run (0: until shut down).
+    peer_timeout_s : float
+        Without progress for this long the tick's missing commands are a fault (0: never).
+    clock : Callable[[], float], optional
+        Seconds of a monotonic clock (what the watchdog measures progress with).
+    """
+
+    def __init__(
+        self,
+        axes: Sequence[str],
+        ticks: int,
+        peer_timeout_s: float,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.axes = tuple(axes)
+        self.ticks = ticks
+        self.peer_timeout_s = peer_timeout_s
+        self._clock = clock
+        self.tick = 0
+        self.started = False
+        self.finished = False
+        self.commands_received = 0
+        self._commands: dict[str, float] = {}
+        self._progress_s = 0.0
+
+    def start(self) -> None:
+        """Tick 0 goes out now."""
+        self.started = True
+        self._progress_s = self._clock()
+
+    def offer(self, axis: str, tick: int, command_v: float) -> str | None:
+        """Take u(``tick``) of ``axis``; return why it is refused, or None."""
+        self.commands_received += 1
+        if tick != self.tick or not self.started:
+            return f"/axis_{axis}/command for tick {tick} while at tick {self.tick}: ignored"
+        if axis in self._commands:
+            return f"second /axis_{axis}/command for tick {tick}: ignored"
+        self._commands[axis] = command_v
+        return None
+
+    def due(self) -> bool:
+        """Every command of the current tick is in."""
+        return len(self._commands) == len(self.axes)
+
+    def advance(self) -> dict[str, float]:
+        """The commands to apply over the current tick; the tick is then the next one."""
+        commands, self._commands = self._commands, {}
+        self.tick += 1
+        self.finished = 0 < self.ticks <= self.tick
+        self._progress_s = self._clock()
+        return commands
+
+    def missing_commands(self) -> list[str]:
+        """The command topics the current tick still lacks."""
+        return [_command_topic(a) for a in self.axes if a not in self._commands]
+
+    def overdue(self) -> str | None:
+        """The fault when the current tick has waited longer than ``peer_timeout_s``, else None."""
+        if not self.started or self.finished or not self.peer_timeout_s > 0.0:
+            return None
+        if self._clock() - self._progress_s <= self.peer_timeout_s:
+            return None
+        return self.timeout_reason()
+
+    def timeout_reason(self) -> str:
+        """Why the run stopped waiting: the tick and the commands it lacks."""
+        return (
+            f"no command for tick {self.tick} within peer_timeout_s = {self.peer_timeout_s:g} s from: "
+            + ", ".join(self.missing_commands())
+        )
+
+    def clear(self) -> None:
+        """Forget the commands held (the plant faulted and holds)."""
+        self._commands = {}
+
+
+class WallClockTicks:
+    """Wall clock: each timer tick applies the newest command of every axis; a late one is a miss.
+
+    Parameters
+    ----------
+    axes : Sequence[str]
+        The plant's axes.
+    ticks : int
+        Ticks to run (0: until shut down).
+    """
+
+    def __init__(self, axes: Sequence[str], ticks: int) -> None:
+        self.axes = tuple(axes)
+        self.ticks = ticks
+        self.tick = 0
+        self.started = False
+        self.finished = False
+        self.commands_received = 0
+        self.deadline_misses = 0
+        self.misses_by_axis = dict.fromkeys(self.axes, 0)
+        self._held = dict.fromkeys(self.axes, 0.0)
+        self._newest_tick = dict.fromkeys(self.axes, -1)
+        self._periods_ns: list[int] = []
+        self._last_ns: int | None = None
+
+    def start(self) -> None:
+        """The wall timer runs from now on; its first tick publishes tick 0."""
+        self.started = True
+
+    def offer(self, axis: str, tick: int, command_v: float) -> None:
+        """Hold u(``tick``) of ``axis`` if it is the newest yet (never refused)."""
+        self.commands_received += 1
+        if tick > self._newest_tick[axis]:
+            self._newest_tick[axis] = tick
+            self._held[axis] = command_v
+
+    def due(self) -> bool:
+        """Never on a command: the timer drives the ticks."""
+        return False
+
+    def on_timer(self, now_ns: int) -> bool:
+        """A timer tick at ``now_ns``: True when the plant advances, False for the first (tick 0 only)."""
+        if self._last_ns is None:
+            self._last_ns = now_ns
+            return False
+        self._periods_ns.append(now_ns - self._last_ns)
+        self._last_ns = now_ns
+        missed = [a for a in self.axes if self._newest_tick[a] != self.tick]
+        if missed:
+            self.deadline_misses += 1
+            for a in missed:
+                self.misses_by_axis[a] += 1
+        return True
+
+    def advance(self) -> dict[str, float]:
+        """The held commands (the newest of every axis) for the current tick; then the next tick."""
+        self.tick += 1
+        self.finished = 0 < self.ticks <= self.tick
+        return dict(self._held)
+
+    def clear(self) -> None:
+        """Hold zero commands (the plant faulted)."""
+        self._held = dict.fromkeys(self.axes, 0.0)
+
+    def statistics(self) -> dict[str, float]:
+        """Ticks, commands, deadline misses (all and per axis), tick-period percentiles and maximum (ms)."""
+        stats = {
+            "ticks": float(self.tick),
+            "commands_received": float(self.commands_received),
+            "deadline_misses": float(self.deadline_misses),
+        }
+        for a, n in self.misses_by_axis.items():
+            stats[f"deadline_misses_{a}"] = float(n)
+        periods_ms = np.asarray(self._periods_ns, dtype=float) * 1e-6
+        if periods_ms.size:
+            for name, q in (("p50_ms", 50.0), ("p99_ms", 99.0), ("p99.9_ms", 99.9)):
+                stats[name] = float(np.percentile(periods_ms, q))
+            stats["max_ms"] = float(periods_ms.max())
+        return stats
+
+
+def tick_book(
+    clock_mode: str, axes: Sequence[str], ticks: int, peer_timeout_s: float
+) -> LockstepTicks | WallClockTicks:
+    """The bookkeeping of ``clock_mode`` (``lockstep`` or ``wall``; the wall clock has no peer timeout)."""
+    if clock_mode == "wall":
+        return WallClockTicks(axes, ticks)
+    if clock_mode == "lockstep":
+        return LockstepTicks(axes, ticks, peer_timeout_s)
+    raise ValueError(f"clock_mode must be lockstep or wall, got {clock_mode!r}")

@@ -1,0 +1,169 @@
+"""The plant node's tick bookkeeping without ROS: the start gate, lockstep ticks, wall-clock statistics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drive_plant_sim.ticking import LockstepTicks, StartGate, WallClockTicks, tick_book
+
+ALL_THERE = {"x": 1, "y": 1}
+
+
+class FakeClock:
+    """A monotonic clock the test moves by hand."""
+
+    def __init__(self) -> None:
+        self.now_s = 100.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+# ---------------------------------------------------------------------------------------------- StartGate
+def test_default_waits_for_one_feedback_reader_per_axis_and_no_true_state_reader():
+    gate = StartGate(("x", "y", "z"), wait_for_subscribers=0, startup_timeout_s=0.0)
+    assert (gate.feedback_readers, gate.true_state_readers) == (3, 0)
+    assert gate.missing(3, 0, {"x": 1, "y": 1, "z": 1}) == []
+    assert gate.missing(2, 0, {"x": 1, "y": 1, "z": 1}) == ["/drive/feedback readers 2/3"]
+
+
+def test_readers_beyond_the_servos_must_read_the_true_state_too():
+    gate = StartGate(("x", "y"), wait_for_subscribers=4, startup_timeout_s=0.0)
+    assert gate.missing(4, 1, ALL_THERE) == ["/drive/true_state readers 1/2"]
+    assert gate.missing(4, 2, {"x": 1, "y": 0}) == ["a publisher of /axis_y/command (axis y)"]
+
+
+def test_missing_peers_are_reported_at_once_and_then_every_period():
+    gate = StartGate(("x", "y"), 0, 0.0, report_period_s=3.0)
+    missing = gate.missing(0, 0, {"x": 0, "y": 0})
+    reports = [(t, gate.poll(missing, t)[1]) for t in np.arange(0.0, 10.0, 0.5) + 50.0]
+    said = [t - 50.0 for t, line in reports if line]
+    assert said == [0.0, 3.0, 6.0, 9.0]
+    line = reports[0][1]
+    assert "/drive/feedback readers 0/2" in line
+    assert "/axis_x/command (axis x)" in line and "/axis_y/command (axis y)" in line
+    assert "(9 s)" in reports[-2][1]  # how long it has waited
+
+
+def test_tick_0_waits_for_the_settle_time_after_the_last_match():
+    gate = StartGate(("x",), 0, 0.0, settle_s=0.25)  # times in binary fractions: exact differences
+    assert gate.poll(["a publisher of /axis_x/command (axis x)"], 9.75)[0] is False
+    assert gate.poll([], 10.0) == (False, None)
+    assert gate.poll([], 10.125) == (False, None)
+    assert gate.poll(["/drive/feedback readers 0/1"], 10.1875)[0] is False  # lost again: the settle restarts
+    assert gate.poll([], 10.25) == (False, None)
+    assert gate.poll([], 10.375) == (False, None)
+    assert gate.poll([], 10.5) == (True, None)
+
+
+def test_startup_timeout_only_while_a_peer_is_missing_and_never_when_zero():
+    gate = StartGate(("x",), 0, startup_timeout_s=5.0)
+    gate.poll(["x"], 0.0)
+    assert not gate.timed_out(5.0)
+    assert gate.timed_out(5.1)
+    gate.poll([], 5.2)
+    assert not gate.timed_out(100.0)  # all matched, only settling
+    forever = StartGate(("x",), 0, startup_timeout_s=0.0)
+    forever.poll(["x"], 0.0)
+    assert not forever.timed_out(1e9)
+
+
+# ------------------------------------------------------------------------------------------- LockstepTicks
+def test_tick_advances_with_every_axis_command_and_stops_after_ticks():
+    book = LockstepTicks(("x", "y"), ticks=2, peer_timeout_s=1.0, clock=FakeClock())
+    book.start()
+    assert book.offer("x", 0, 0.5) is None and not book.due()
+    assert book.missing_commands() == ["/axis_y/command (axis y)"]
+    assert book.offer("y", 0, -0.25) is None and book.due()
+    assert book.advance() == {"x": 0.5, "y": -0.25}
+    assert (book.tick, book.finished) == (1, False)
+    book.offer("y", 1, 1.0)
+    book.offer("x", 1, 2.0)
+    assert book.advance() == {"x": 2.0, "y": 1.0}
+    assert (book.tick, book.finished) == (2, True)
+    assert book.commands_received == 4
+
+
+def test_ticks_zero_runs_until_shut_down():
+    book = LockstepTicks(("x",), ticks=0, peer_timeout_s=0.0)
+    book.start()
+    for k in range(1000):
+        book.offer("x", k, 0.0)
+        book.advance()
+    assert (book.tick, book.finished) == (1000, False)
+
+
+def test_refuses_commands_of_another_tick_a_second_one_and_before_the_start():
+    book = LockstepTicks(("x", "y"), ticks=0, peer_timeout_s=1.0)
+    assert "tick 0 while at tick 0" in book.offer("x", 0, 1.0)  # not started yet
+    book.start()
+    assert "for tick 3 while at tick 0" in book.offer("x", 3, 1.0)
+    assert book.offer("x", 0, 1.0) is None
+    assert "second /axis_x/command for tick 0" in book.offer("x", 0, 9.0)
+    book.offer("y", 0, 2.0)
+    assert book.advance() == {"x": 1.0, "y": 2.0}
+
+
+def test_watchdog_names_the_missing_command_after_the_peer_timeout():
+    clock = FakeClock()
+    book = LockstepTicks(("x", "y"), ticks=0, peer_timeout_s=1.0, clock=clock)
+    assert book.overdue() is None  # not started: the start gate's business
+    book.start()
+    book.offer("x", 0, 0.0)
+    clock.now_s += 1.0
+    assert book.overdue() is None
+    clock.now_s += 0.01
+    reason = book.overdue()
+    assert reason.startswith("no command for tick 0 within peer_timeout_s = 1 s from: ")
+    assert reason.endswith("/axis_y/command (axis y)") and "axis x" not in reason
+    book.offer("y", 0, 0.0)
+    book.advance()  # progress resets the watchdog
+    assert book.overdue() is None
+    never = LockstepTicks(("x",), ticks=0, peer_timeout_s=0.0, clock=clock)
+    never.start()
+    clock.now_s += 1e6
+    assert never.overdue() is None
+
+
+# ------------------------------------------------------------------------------------------ WallClockTicks
+def test_wall_clock_applies_the_newest_command_and_counts_late_ones():
+    book = WallClockTicks(("x", "y"), ticks=3)
+    book.start()
+    assert book.on_timer(0) is False  # the first timer tick publishes tick 0
+    book.offer("x", 0, 1.0)
+    book.offer("y", 0, 2.0)
+    assert book.on_timer(1_000_000) is True
+    assert book.advance() == {"x": 1.0, "y": 2.0}
+    book.offer("x", 1, 3.0)
+    book.offer("x", 0, 99.0)  # older than what is held: dropped
+    assert book.on_timer(3_000_000) is True  # y is late for tick 1: a deadline miss, its old command held
+    assert book.advance() == {"x": 3.0, "y": 2.0}
+    assert book.on_timer(3_500_000) is True  # both late
+    book.advance()
+    assert book.finished
+    stats = book.statistics()
+    assert stats["ticks"] == 3.0 and stats["commands_received"] == 4.0
+    assert (stats["deadline_misses"], stats["deadline_misses_x"], stats["deadline_misses_y"]) == (
+        2.0,
+        1.0,
+        2.0,
+    )
+    # Periods 1, 2, 0.5 ms; sorted 0.5, 1, 2: the median is 1, p99 interpolates 1 + 0.98 (2 - 1).
+    assert stats["max_ms"] == 2.0 and stats["p50_ms"] == 1.0
+    assert stats["p99_ms"] == pytest.approx(1.98, rel=1e-12)
+    assert stats["p99.9_ms"] == pytest.approx(1.998, rel=1e-12)
+    book.clear()
+    assert book.advance() == {"x": 0.0, "y": 0.0}
+
+
+def test_statistics_before_any_period_hold_no_percentiles():
+    stats = WallClockTicks(("x",), ticks=0).statistics()
+    assert stats == {"ticks": 0.0, "commands_received": 0.0, "deadline_misses": 0.0, "deadline_misses_x": 0.0}
+
+
+def test_tick_book_by_clock_mode():
+    assert isinstance(tick_book("lockstep", ("x",), 5, 1.0), LockstepTicks)
+    assert isinstance(tick_book("wall", ("x",), 5, 1.0), WallClockTicks)
+    with pytest.raises(ValueError, match="clock_mode"):
+        tick_book("fast", ("x",), 5, 1.0)
