@@ -19,11 +19,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.exceptions import (
-    InvalidParameterTypeException,
-    InvalidParameterValueException,
-    ParameterUninitializedException,
-)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -102,23 +98,20 @@ def _from_ros(field: Field, value: Any) -> Any:
 
 def _declare(node: Node, name: str, field: Field, default: Any, read_only: bool) -> Any:
     d = descriptor(name, field, read_only)
-    if default is None:
-        # No default (an axis the shipped machine lacks, a required parameter): declared by type only.
-        node.declare_parameter(name, Parameter.Type(d.type), d)
-        try:
-            value = node.get_parameter(name).value
-        except ParameterUninitializedException:
-            value = None
-        if value is None:
-            raise ParameterError(f"parameter {name} is not set (expected {field.range_text()})")
-        return _from_ros(field, value)
+    # No default (an axis the shipped machine lacks, a required parameter): declared by type only. An
+    # empty list too: rclpy would take [] for a byte array and refuse every other list.
+    by_type = default is None or default == []
     try:
-        return _from_ros(field, node.declare_parameter(name, default, d).value)
+        value = node.declare_parameter(name, Parameter.Type(d.type) if by_type else default, d).value
     except (InvalidParameterValueException, InvalidParameterTypeException):
         # rclpy checked the given value against the descriptor: say it in the schema's words.
         given = node._parameter_overrides.get(name)
         value = given.value if given is not None else default
-        raise ParameterError(f"parameter {name}: {field.check(value) or f'{value!r} not allowed'}") from None
+        problem = field.check(value) or f"{value!r} not allowed (expected {field.range_text()})"
+        raise ParameterError(f"parameter {name}: {problem}") from None
+    if value is None and default is None:
+        raise ParameterError(f"parameter {name} is not set (expected {field.range_text()})")
+    return [] if value is None else _from_ros(field, value)
 
 
 def declare_node_parameters(
