@@ -35,15 +35,16 @@ def run_plant(ticks: int, timeout_s: float) -> int:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
+    from cnc_ros.contract import reader_qos, topic
     from cnc_ros.lockstep import LockstepWaitSet
     from cnc_ros.wire import JointStateEncoder, decode_stamp, encode_clock
-    from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS
 
     rclpy.init()
     node = rclpy.create_node("floor_plant")
-    clock_pub = node.create_publisher(Clock, "/clock", LOCKSTEP_QOS)
-    fb_pub = node.create_publisher(JointState, "/drive/feedback", LOCKSTEP_QOS)
-    true_pub = node.create_publisher(JointState, "/drive/true_state", RECORD_QOS)
+    clock_pub = node.create_publisher(Clock, "/clock", topic("/clock").qos)
+    fb_pub = node.create_publisher(JointState, "/drive/feedback", topic("/drive/feedback").qos)
+    true_pub = node.create_publisher(JointState, "/drive/true_state", topic("/drive/true_state").qos)
+    command_qos = reader_qos("/axis_{axis}/command")
     state = {"k": 0, "got": set()}
 
     def on_command(axis: str, data: bytes) -> None:
@@ -53,7 +54,7 @@ def run_plant(ticks: int, timeout_s: float) -> int:
 
     subs = [
         node.create_subscription(
-            JointState, f"/axis_{a}/command", lambda m, a=a: on_command(a, m), LOCKSTEP_QOS, raw=True
+            JointState, f"/axis_{a}/command", lambda m, a=a: on_command(a, m), command_qos, raw=True
         )
         for a in AXES
     ]
@@ -99,14 +100,14 @@ def run_servo(axis: str) -> int:
     import rclpy
     from sensor_msgs.msg import JointState
 
+    from cnc_ros.contract import reader_qos, topic
     from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet
     from cnc_ros.wire import JointStateEncoder, decode_joint_state
-    from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS
 
     rclpy.init()
     node = rclpy.create_node("floor_servo", namespace=f"/axis_{axis}")
-    cmd_pub = node.create_publisher(JointState, "command", LOCKSTEP_QOS)
-    est_pub = node.create_publisher(JointState, "estimate", RECORD_QOS)
+    cmd_pub = node.create_publisher(JointState, "command", topic("/axis_{axis}/command").qos)
+    est_pub = node.create_publisher(JointState, "estimate", topic("/axis_{axis}/estimate").qos)
     cmd_encoder, est_encoder = JointStateEncoder([axis], 0, 0, 1), JointStateEncoder([axis], 1, 1, 1)
 
     def on_feedback(data: bytes) -> None:
@@ -114,7 +115,9 @@ def run_servo(axis: str) -> int:
         cmd_pub.publish(cmd_encoder.encode(sec, nanosec, (), (), (0.0,)))
         est_pub.publish(est_encoder.encode(sec, nanosec, (0.0,), (0.0,), (0.0,)))
 
-    sub = node.create_subscription(JointState, "/drive/feedback", on_feedback, LOCKSTEP_QOS, raw=True)
+    sub = node.create_subscription(
+        JointState, "/drive/feedback", on_feedback, reader_qos("/drive/feedback"), raw=True
+    )
     try:
         with LockstepWaitSet(node, [sub]) as loop:
             while True:

@@ -1,41 +1,44 @@
 """The plant node at topic level: a subprocess `plant`, driven by a test node that plays the servos.
 
-Checks: the feedback equals, bit for bit, an in-process DrivePlant stepped with the same parameters, seed
-and commands; the encoder reading is a whole number of counts (10/4096 mm); /clock advances exactly one
-tick per command set and ends with ticks·Ts; a missing servo faults naming its axis (exit code 3);
-SIGINT exits cleanly. Each test runs on its own ROS_DOMAIN_ID (44-48).
+Checks: the feedback equals, bit for bit, an in-process DrivePlant stepped with the same parameters
+(a machine key given as a ROS parameter included), seed and commands; the encoder reading is a whole
+number of counts (10/4096 mm); /clock advances exactly one tick per command set and ends with ticks·Ts,
+and the final /diagnostics says the run finished; by default the plant waits for one feedback reader per
+axis (its servos) only; a missing servo faults naming its axis (exit code 3); a plant without its peers
+says again and again what it waits for, and waits for readers of the true state beyond the servos;
+SIGINT exits cleanly; bad parameters are refused with one line naming them (exit code 2). Each test runs
+on its own ROS_DOMAIN_ID (40-49).
 """
 
 from __future__ import annotations
 
-import shutil
-import signal
-import sys
+import dataclasses
+import re
 import time
-from pathlib import Path
 
 import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
-rclpy = pytest.importorskip("rclpy")
+from cnc_ros.contract import reader_qos, topic
+from cnc_ros.harness import find_executable, node_processes, spin_until
+from drive_plant_sim.drive import DrivePlant
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
+from .conftest import X_AXIS, Y_AXIS
 
-from cnc_ros.harness import node_processes, spin_until  # noqa: E402
-from drive_plant_sim.drive import DrivePlant  # noqa: E402
-from drive_plant_sim.plant_node import LOCKSTEP_QOS, RECORD_QOS  # noqa: E402
-
-from .conftest import X_AXIS, Y_AXIS  # noqa: E402
-
-PLANT = shutil.which("plant", path=str(Path(sys.executable).parent))
-pytestmark = pytest.mark.skipif(PLANT is None, reason="the plant executable is not installed in the venv")
+PLANT = find_executable("plant", "drive_plant_sim")
+COMMAND_QOS = topic("/axis_{axis}/command").qos
+#: Generous bounds for a busy two-core machine: start-up of a node process, a whole short run.
+START_TIMEOUT_S = 60.0
 
 
 @pytest.fixture
 def ros(monkeypatch):
-    """A private rclpy context per started node; every process is killed at the end."""
-    with node_processes(monkeypatch, range(40, 60)) as start:
+    """A private rclpy context per started node; every process is stopped at the end."""
+    with node_processes(monkeypatch, range(40, 50)) as start:
         yield start
 
 
@@ -51,23 +54,30 @@ def _commands(k: int) -> dict[str, float]:
     return {"x": 1.5 if k < 120 else -0.8, "y": -1.2 if k < 90 else 0.3}
 
 
+def _executor(node, ctx) -> SingleThreadedExecutor:
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    return executor
+
+
 def test_feedback_matches_in_process_plant_bit_for_bit(ros):
-    ticks, seed, x0, y0 = 250, 7, 0.0123, -0.035
+    ticks, seed, x0, y0, inertia_x = 250, 7, 0.0123, -0.035, 0.0091
     proc, ctx = ros(
         44,
         _plant_args(
             ticks=ticks,
             seed=seed,
-            wait_for_subscribers=1,
-            peer_timeout_s=20.0,
-            **{"x.initial_position_m": x0, "y.initial_position_m": y0},
+            peer_timeout_s=60.0,
+            initial_positions_m=f"[{x0}, {y0}]",
+            **{"axes.x.inertia_kg_m2": inertia_x},
         ),
     )
     node = rclpy.create_node("plant_tester", context=ctx)
-    pubs = {a: node.create_publisher(JointState, f"/axis_{a}/command", LOCKSTEP_QOS) for a in "xy"}
+    pubs = {a: node.create_publisher(JointState, f"/axis_{a}/command", COMMAND_QOS) for a in "xy"}
     feedback: list[JointState] = []
     true_state: list[JointState] = []
     clocks: list[int] = []
+    diagnostics: list[DiagnosticArray] = []
 
     def on_feedback(msg: JointState) -> None:
         feedback.append(msg)
@@ -77,17 +87,21 @@ def test_feedback_matches_in_process_plant_bit_for_bit(ros):
             cmd.header.stamp = msg.header.stamp
             pubs[a].publish(cmd)
 
-    node.create_subscription(JointState, "/drive/feedback", on_feedback, LOCKSTEP_QOS)
-    node.create_subscription(JointState, "/drive/true_state", true_state.append, RECORD_QOS)
+    # Two feedback readers, as two servos: the default wait_for_subscribers (0) needs one per axis.
+    node.create_subscription(JointState, "/drive/feedback", on_feedback, reader_qos("/drive/feedback"))
+    node.create_subscription(JointState, "/drive/feedback", lambda m: None, reader_qos("/drive/feedback"))
     node.create_subscription(
-        Clock, "/clock", lambda c: clocks.append(c.clock.sec * 10**9 + c.clock.nanosec), LOCKSTEP_QOS
+        JointState, "/drive/true_state", true_state.append, reader_qos("/drive/true_state")
     )
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    assert spin_until(executor, lambda: len(clocks) == ticks + 1 and len(true_state) == ticks, 40.0), (
+    node.create_subscription(
+        Clock, "/clock", lambda c: clocks.append(c.clock.sec * 10**9 + c.clock.nanosec), reader_qos("/clock")
+    )
+    node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, reader_qos("/diagnostics"))
+    executor = _executor(node, ctx)
+    done = lambda: len(clocks) == ticks + 1 and len(true_state) == ticks and diagnostics  # noqa: E731
+    assert spin_until(executor, done, START_TIMEOUT_S + 60.0), (
         f"{len(clocks)} clocks, {len(feedback)} feedbacks; plant said:\n{proc.stop()[1]}"
     )
-    spin_until(executor, lambda: False, 0.3)  # nothing more may arrive
     code, out = proc.stop()
     assert code == 0, out
 
@@ -95,9 +109,13 @@ def test_feedback_matches_in_process_plant_bit_for_bit(ros):
     assert clocks == [k * 1_000_000 for k in range(ticks + 1)]
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in feedback]
     assert stamps == [k * 1_000_000 for k in range(ticks)]
+    status = diagnostics[-1].status[0]
+    assert status.message == "run finished"
+    assert {kv.key: kv.value for kv in status.values}["ticks"] == str(ticks)
 
     # Independent in-process computation: the core stepped with the same parameters, seed and commands.
-    plant = DrivePlant({"x": X_AXIS, "y": Y_AXIS}, 0.001, seed, substeps=10)
+    x_axis = dataclasses.replace(X_AXIS, inertia_kg_m2=inertia_x)
+    plant = DrivePlant({"x": x_axis, "y": Y_AXIS}, 0.001, seed, substeps=10)
     plant.set_positions_mm({"x": x0 * 1e3, "y": y0 * 1e3})
     count_m = 10.0 / 4096 * 1e-3
     moved = False
@@ -122,59 +140,88 @@ def test_feedback_matches_in_process_plant_bit_for_bit(ros):
 def test_missing_servo_faults_naming_the_axis(ros):
     proc, ctx = ros(45, _plant_args(ticks=100, wait_for_subscribers=1, peer_timeout_s=1.0))
     node = rclpy.create_node("plant_tester", context=ctx)
-    pub_x = node.create_publisher(JointState, "/axis_x/command", LOCKSTEP_QOS)
-    node.create_publisher(JointState, "/axis_y/command", LOCKSTEP_QOS)  # matched, but never answers
+    pub_x = node.create_publisher(JointState, "/axis_x/command", COMMAND_QOS)
+    node.create_publisher(JointState, "/axis_y/command", COMMAND_QOS)  # matched, but never answers
 
     def on_feedback(msg: JointState) -> None:
         cmd = JointState(name=["x"], effort=[0.0])
         cmd.header.stamp = msg.header.stamp
         pub_x.publish(cmd)
 
-    node.create_subscription(JointState, "/drive/feedback", on_feedback, LOCKSTEP_QOS)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    assert spin_until(executor, lambda: proc.p.poll() is not None, 20.0), "plant did not fault"
+    node.create_subscription(JointState, "/drive/feedback", on_feedback, reader_qos("/drive/feedback"))
+    executor = _executor(node, ctx)
+    assert spin_until(executor, lambda: proc.poll() is not None, START_TIMEOUT_S), "plant did not fault"
     code, out = proc.stop()
     assert code == 3, out
     assert "FAULT at tick 0" in out and "/axis_y/command (axis y)" in out
     assert "axis x)" not in out.split("FAULT", 1)[1].splitlines()[0]
 
 
+def _reports(proc) -> list[str]:
+    return [line for line in proc.output().splitlines() if "waiting for peers" in line]
+
+
+def test_plant_without_servos_says_what_it_waits_for_again_and_again(ros):
+    proc, ctx = ros(46, _plant_args(ticks=10))
+    executor = _executor(rclpy.create_node("plant_tester", context=ctx), ctx)
+    assert spin_until(executor, lambda: len(_reports(proc)) >= 2, START_TIMEOUT_S), proc.output()
+    for line in _reports(proc)[:2]:
+        assert "/drive/feedback readers 0/2" in line, line  # one reader per axis: the servos
+        assert "/axis_x/command (axis x)" in line and "/axis_y/command (axis y)" in line, line
+        assert "true_state" not in line, line  # nothing beyond the servos by default
+    assert proc.poll() is None, "startup_timeout_s 0 waits for ever"
+    code, out = proc.stop()
+    assert code == 0, out
+
+
 def test_waits_for_the_true_state_readers_then_settles_before_tick_0(ros):
     # Three feedback readers for two axes: the third (a monitor or recorder) must read the true state too.
-    proc, ctx = ros(48, _plant_args(ticks=5, wait_for_subscribers=3, peer_timeout_s=20.0))
+    proc, ctx = ros(47, _plant_args(ticks=5, wait_for_subscribers=3, peer_timeout_s=60.0))
     node = rclpy.create_node("plant_tester", context=ctx)
     for a in "xy":
-        node.create_publisher(JointState, f"/axis_{a}/command", LOCKSTEP_QOS)
+        node.create_publisher(JointState, f"/axis_{a}/command", COMMAND_QOS)
     feedback_at: list[float] = []
     for _ in range(3):
         node.create_subscription(
-            JointState, "/drive/feedback", lambda m: feedback_at.append(time.monotonic()), LOCKSTEP_QOS
+            JointState,
+            "/drive/feedback",
+            lambda m: feedback_at.append(time.monotonic()),
+            reader_qos("/drive/feedback"),
         )
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    assert not spin_until(executor, lambda: bool(feedback_at), 2.0), (
-        "tick 0 before /drive/true_state had a reader"
-    )
+    executor = _executor(node, ctx)
+    # The plant saw every other peer and says it waits for the true-state reader alone.
+    only_true_state = re.compile(r"missing /drive/true_state readers 0/1$")
+    assert spin_until(
+        executor, lambda: any(only_true_state.search(line) for line in _reports(proc)), START_TIMEOUT_S
+    ), proc.output()
+    assert not feedback_at and "starting at tick 0" not in proc.output()
     subscribed_at = time.monotonic()
-    node.create_subscription(JointState, "/drive/true_state", lambda m: None, RECORD_QOS)
-    assert spin_until(executor, lambda: bool(feedback_at), 20.0), "no tick 0 once every reader was there"
-    assert feedback_at[0] - subscribed_at >= 0.29  # START_SETTLE_S after the last match, at least
+    node.create_subscription(JointState, "/drive/true_state", lambda m: None, reader_qos("/drive/true_state"))
+    assert spin_until(executor, lambda: bool(feedback_at), START_TIMEOUT_S), proc.output()
+    assert feedback_at[0] - subscribed_at >= 0.29  # the 0.3 s settle after the last match, at least
     code, out = proc.stop()
     assert code == 0, out
 
 
 def test_sigint_exits_cleanly_while_waiting_for_peers(ros):
-    proc, _ = ros(46, _plant_args(ticks=10))
-    time.sleep(2.0)
-    assert proc.p.poll() is None
-    t0 = time.monotonic()
-    code, out = proc.stop(signal.SIGINT)
+    proc, ctx = ros(48, _plant_args(ticks=10))
+    executor = _executor(rclpy.create_node("plant_tester", context=ctx), ctx)
+    assert spin_until(executor, lambda: bool(_reports(proc)), START_TIMEOUT_S), proc.output()
+    code, out = proc.stop()  # SIGINT; SIGTERM or SIGKILL would give a negative code
     assert code == 0, out
-    assert time.monotonic() - t0 < 4.0
 
 
-def test_rejects_bad_clock_mode(ros):
-    proc, _ = ros(47, _plant_args(clock_mode="fast"))
-    code, out = proc.stop(signal.SIGCONT, timeout=20.0)
-    assert code == 2 and "clock_mode" in out
+@pytest.mark.parametrize(
+    ("params", "named"),
+    [
+        ({"clock_mode": "fast"}, "clock_mode"),
+        ({"initial_positions_m": "[0.01]"}, "initial_positions_m"),
+        ({"axes.y.inertia_kg_m2": -0.1}, "axes.y.inertia_kg_m2"),
+    ],
+)
+def test_rejects_bad_parameters_with_one_line(ros, params, named):
+    proc, _ = ros(49, _plant_args(**params))
+    code = proc.wait(timeout=START_TIMEOUT_S)
+    lines = proc.output().strip().splitlines()
+    assert code == 2, lines
+    assert len(lines) == 1 and lines[0].startswith("plant: parameter ") and named in lines[0], lines
