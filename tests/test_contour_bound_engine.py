@@ -187,7 +187,7 @@ def test_generated_programs_through_the_engine(generated_runs, seed, strategy):
 
 def _write_recording(path, result) -> None:
     """The run as the graph publishes it (metres, stamps k · Ts): reference, feedback, true state, info."""
-    serialize = pytest.importorskip("rclpy.serialization").serialize_message
+    from rclpy.serialization import serialize_message as serialize
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
@@ -250,7 +250,6 @@ MONITOR_DOMAIN = 77
 
 @pytest.mark.slow
 def test_monitor_node_on_a_generated_program(generated_runs, tmp_path):
-    pytest.importorskip("rclpy")
     from geometry_msgs.msg import Vector3Stamped
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String

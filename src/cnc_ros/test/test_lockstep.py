@@ -7,15 +7,13 @@ import threading
 import time
 
 import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Int64
 
-rclpy = pytest.importorskip("rclpy")
-
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_msgs.msg import Int64  # noqa: E402
-
-from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet  # noqa: E402
+from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet
 
 DOMAIN = 40
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

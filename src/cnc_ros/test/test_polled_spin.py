@@ -6,15 +6,13 @@ from __future__ import annotations
 import time
 
 import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Int64
+from std_srvs.srv import Trigger
 
-rclpy = pytest.importorskip("rclpy")
-
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from std_msgs.msg import Int64  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
-
-from cnc_ros.polled_spin import spin_polled, take_all, take_queued  # noqa: E402
+from cnc_ros.polled_spin import spin_polled, take_all, take_queued
 
 DOMAIN_ID = 64  # this package's node tests use 60-79
 

@@ -6,14 +6,12 @@ import math
 import random
 
 import pytest
+import rclpy.serialization as rclpy_serialization
+from geometry_msgs.msg import Vector3Stamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
-rclpy_serialization = pytest.importorskip("rclpy.serialization")
-
-from geometry_msgs.msg import Vector3Stamped  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from cnc_ros import wire  # noqa: E402
+from cnc_ros import wire
 
 deserialize_message = rclpy_serialization.deserialize_message
 serialize_message = rclpy_serialization.serialize_message

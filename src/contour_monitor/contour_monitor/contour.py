@@ -55,13 +55,11 @@ from __future__ import annotations
 
 import bisect
 import math
-import warnings
 from collections.abc import Iterable, Sequence
 
 import numpy as np
 
 from cnc_interpolator.toolpath import Arc, Line, Segment, Toolpath
-from contour_monitor.statistics import RunningStatistics
 
 __all__ = [
     "ContourErrorEstimator",
@@ -522,16 +520,9 @@ class ContourErrorEstimator:
     max_window_segments
         Cap on the number of segments evaluated on each side of the hint segment, so that the work per
         sample stays bounded even on paths made of very short segments.
-    full_search_interval
-        Deprecated and ignored. It rate-limited a fallback full search, which made the result depend on
-        how long ago the last one ran; the grid verification that replaces it is exact on every update.
 
     Attributes
     ----------
-    statistics : RunningStatistics
-        Statistics of every returned error (mm).
-    last_error_mm : float
-        The last returned error (NaN before the first update).
     last_s_mm : float
         Path length of the last closest point (the hint for the next update).
     last_segment_index : int
@@ -539,7 +530,7 @@ class ContourErrorEstimator:
     evaluations_last_update : int
         Segment evaluations spent by the last update, window and verification (a full search counts every
         segment).
-    total_evaluations, updates, full_searches : int
+    total_evaluations, full_searches : int
         Counters for diagnostics and tests.
 
     Notes
@@ -552,38 +543,26 @@ class ContourErrorEstimator:
         toolpath: Toolpath,
         search_window_mm: float = 10.0,
         max_window_segments: int = 32,
-        full_search_interval: int | None = None,
     ) -> None:
         if not search_window_mm > 0.0:
             raise ValueError("search_window_mm must be positive")
         if max_window_segments < 1:
             raise ValueError("max_window_segments must be at least 1")
-        if full_search_interval is not None:
-            warnings.warn(
-                "full_search_interval is ignored: the contour error is exact on every update",
-                DeprecationWarning,
-                stacklevel=2,
-            )
         self.toolpath = toolpath
         self.search_window_mm = float(search_window_mm)
         self.max_window_segments = int(max_window_segments)
         self._geo = _PathGeometry(toolpath)
         # Only needed when the window can miss a segment; a path this short is searched whole.
         self._grid = _SegmentGrid(self._geo.segments) if self._geo.n > 1 else None
-        self.statistics = RunningStatistics()
         self.reset()
 
     def reset(self) -> None:
-        """Forget the hint, the counters and the statistics (the next update searches the whole path)."""
-        self.statistics.reset()
-        self.last_error_mm = math.nan
+        """Forget the hint and the counters (the next update searches the whole path)."""
         self.last_s_mm = 0.0
         self.last_segment_index = 0
-        self._last_where = _INTERIOR
         self._initialised = False
         self.evaluations_last_update = 0
         self.total_evaluations = 0
-        self.updates = 0
         self.full_searches = 0
         # The segments of the last looked-up cell outside the last window, keyed by (cell, first, span).
         self._outside_key: tuple[int, int, int] | None = None
@@ -625,7 +604,6 @@ class ContourErrorEstimator:
         geo = self._geo
         x = float(actual_xy_mm[0])
         y = float(actual_xy_mm[1])
-        self.updates += 1
         if reference_s_mm is not None:
             i0, s_hint = self._locate(float(reference_s_mm))
         elif self._initialised:
@@ -646,11 +624,8 @@ class ContourErrorEstimator:
         self._initialised = True
         self.last_segment_index = i
         self.last_s_mm = geo.cum[i] + s_local
-        self._last_where = where
-        self.last_error_mm = err
         self.evaluations_last_update = evals
         self.total_evaluations += evals
-        self.statistics.update(err)
         return err
 
     def _verify(

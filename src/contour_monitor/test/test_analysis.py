@@ -6,23 +6,20 @@ import json
 
 import numpy as np
 import pytest
+import rclpy.serialization as rclpy_serialization
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
+import cnc_bringup.engine as engine_mod
+import cnc_core.config as config_mod
 from cnc_interpolator.build import interpolator_settings
 from cnc_interpolator.interpolator import Interpolator
 from cnc_interpolator.toolpath import Line, Toolpath
+from cnc_ros.canonical import CdrCanonicalizer
 from contour_monitor.analysis import metrics_from_arrays, read_recording, recording_metrics
 from contour_monitor.mcap_writer import Ros2McapWriter
 from contour_monitor.metrics import error_report
 from contour_monitor.statistics import RunningStatistics
-
-engine_mod = pytest.importorskip("cnc_bringup.engine")
-config_mod = pytest.importorskip("cnc_core.config")
-rclpy_serialization = pytest.importorskip("rclpy.serialization")
-
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-
-from cnc_ros.canonical import CdrCanonicalizer  # noqa: E402
 
 
 @pytest.fixture(scope="module")

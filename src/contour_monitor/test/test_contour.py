@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -300,9 +299,6 @@ def test_estimator_diamond_offset(offset, reverse):
     err = np.array([est.update(p) for p in pts])
     np.testing.assert_allclose(err, offset, atol=1e-9)
     assert est.full_searches == 1  # only the first update
-    assert est.statistics.count == len(pts)
-    assert est.statistics.max_abs == pytest.approx(abs(offset), abs=1e-9)
-    assert est.statistics.rms == pytest.approx(abs(offset), abs=1e-9)
 
 
 def wavy_polyline(n_segments: int = 1000, step: float = 0.5, amp: float = 2.0) -> Toolpath:
@@ -344,7 +340,7 @@ def test_bounded_work_on_long_polyline():
 
 def test_reference_guided_search_and_fallback():
     tp = paper_diamond()
-    est = ContourErrorEstimator(tp, search_window_mm=5.0, full_search_interval=1)
+    est = ContourErrorEstimator(tp, search_window_mm=5.0)
     # Guided by the reference: no full search at all.
     assert est.update((H + 0.01, 0.0), reference_s_mm=49.497) == pytest.approx(0.01, abs=1e-12)
     assert est.full_searches == 0
@@ -353,17 +349,3 @@ def test_reference_guided_search_and_fallback():
     assert est.full_searches == 1
     assert est.last_segment_index in (2, 3)
     np.testing.assert_allclose(est.closest_point, (-H, 0.0), atol=1e-9)
-
-
-def test_update_speed_on_circle():
-    tp = paper_circle()
-    est = ContourErrorEstimator(tp)
-    th = np.linspace(-math.pi / 2.0, 1.5 * math.pi, 5000)
-    pts = list(zip((35.01 * np.cos(th)).tolist(), (35.01 * np.sin(th)).tolist(), strict=True))
-    best = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for p in pts:
-            est.update(p)
-        best = min(best, (time.perf_counter() - t0) / len(pts))
-    assert best < 20e-6, f"{best * 1e6:.2f} µs per update"

@@ -530,8 +530,3 @@ def test_bounded_work_on_a_long_engraving():
         est.update(q)
         assert est.evaluations_last_update <= 80, est.evaluations_last_update  # of 1200 segments
     assert est.full_searches == 1
-
-
-def test_full_search_interval_is_deprecated():
-    with pytest.warns(DeprecationWarning, match="full_search_interval"):
-        ContourErrorEstimator(Toolpath((Line((0.0, 0.0), (1.0, 0.0)),)), full_search_interval=5)
