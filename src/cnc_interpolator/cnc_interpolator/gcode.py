@@ -230,50 +230,81 @@ class _Parser:
 
     # -- one block --------------------------------------------------------------------------------
     def block(self, words: list[_Word], line: int) -> None:
+        g_codes, m_codes, values = self._sort_words(words, line)
+        self._check_line_number(values, line)
+        self._set_modes(g_codes, line)
+        scale = MM_PER_INCH if self.inch else 1.0
+        self._set_feed(values, scale, line)
+        motion_word = None
+        if "motion" in g_codes:
+            self.motion, motion_word = g_codes["motion"][0] // 10, g_codes["motion"][1]
+        self._move(values, motion_word, scale, line)
+        if "stopping" in m_codes:
+            self.ended = True
+
+    def _sort_words(
+        self, words: list[_Word], line: int
+    ) -> tuple[dict[str, tuple[int, _Word]], dict[str, tuple[int, _Word]], dict[str, _Word]]:
+        """Split a block into its G and M codes (by modal group) and its value words (by letter).
+
+        One pass in source order: the leftmost refused word is reported, before any word's value is
+        checked (``N``, ``F``, the plane).
+        """
         g_codes: dict[str, tuple[int, _Word]] = {}
         m_codes: dict[str, tuple[int, _Word]] = {}
         values: dict[str, _Word] = {}
         for w in words:
             if w.letter in ("G", "M"):
-                code10 = round(w.value * 10)
-                table = _G_GROUPS if w.letter == "G" else _M_GROUPS
-                key = code10 if w.letter == "G" else code10 // 10
-                valid = abs(w.value * 10 - code10) < 1e-6 and (w.letter == "G" or code10 % 10 == 0)
-                if not valid or key not in table:
-                    raise self.error(f"unknown {w.letter} code '{w.letter}{w.text}'", line, w.column)
-                group = table[key]
-                seen = g_codes if w.letter == "G" else m_codes
-                if group in seen:
-                    first = seen[group][1]
-                    raise self.error(
-                        f"duplicate word: '{w.letter}{w.text}' and '{first.letter}{first.text}' are both in "
-                        f"the {group} group",
-                        line,
-                        w.column,
-                    )
-                seen[group] = (key, w)
-            elif w.letter == "Z":
-                raise self.error(
-                    "Z motion is not supported (the emulator moves in the XY plane only)", line, w.column
-                )
-            elif w.letter == "K":
-                raise self.error(
-                    "K word is not supported (arc centres are I/J in the XY plane)", line, w.column
-                )
-            elif w.letter in _OTHER_AXES:
-                raise self.error(f"axis word '{w.letter}' is not supported (XY only)", line, w.column)
-            elif w.letter not in _KNOWN_LETTERS:
-                raise self.error(f"unknown word '{w.letter}{w.text}'", line, w.column)
+                self._add_modal_code(w, g_codes if w.letter == "G" else m_codes, line)
+            elif (refusal := self._unsupported_word(w, line)) is not None:
+                raise refusal
+            elif w.letter in values:
+                raise self.error(f"duplicate word '{w.letter}' in block", line, w.column)
             else:
-                if w.letter in values:
-                    raise self.error(f"duplicate word '{w.letter}' in block", line, w.column)
                 values[w.letter] = w
+        return g_codes, m_codes, values
 
+    def _add_modal_code(self, w: _Word, seen: dict[str, tuple[int, _Word]], line: int) -> None:
+        """Record a G or M word in ``seen`` under its modal group; unknown codes are errors."""
+        code10 = round(w.value * 10)
+        table = _G_GROUPS if w.letter == "G" else _M_GROUPS
+        key = code10 if w.letter == "G" else code10 // 10
+        valid = abs(w.value * 10 - code10) < 1e-6 and (w.letter == "G" or code10 % 10 == 0)
+        if not valid or key not in table:
+            raise self.error(f"unknown {w.letter} code '{w.letter}{w.text}'", line, w.column)
+        group = table[key]
+        if group in seen:
+            first = seen[group][1]
+            raise self.error(
+                f"duplicate word: '{w.letter}{w.text}' and '{first.letter}{first.text}' are both in "
+                f"the {group} group",
+                line,
+                w.column,
+            )
+        seen[group] = (key, w)
+
+    def _unsupported_word(self, w: _Word, line: int) -> GCodeError | None:
+        """The error for a word this reader refuses, or ``None`` for a known value word."""
+        if w.letter == "Z":
+            return self.error(
+                "Z motion is not supported (the emulator moves in the XY plane only)", line, w.column
+            )
+        if w.letter == "K":
+            return self.error("K word is not supported (arc centres are I/J in the XY plane)", line, w.column)
+        if w.letter in _OTHER_AXES:
+            return self.error(f"axis word '{w.letter}' is not supported (XY only)", line, w.column)
+        if w.letter not in _KNOWN_LETTERS:
+            return self.error(f"unknown word '{w.letter}{w.text}'", line, w.column)
+        return None
+
+    def _check_line_number(self, values: dict[str, _Word], line: int) -> None:
         if "N" in values:
             w = values["N"]
             if w.value < 0 or w.value != int(w.value) or "." in w.text:
                 raise self.error(f"malformed line number 'N{w.text}'", line, w.column)
 
+    def _set_modes(self, g_codes: dict[str, tuple[int, _Word]], line: int) -> None:
+        """Apply the block's plane, units and distance codes."""
         if "plane" in g_codes:
             code, w = g_codes["plane"]
             if code != 170:
@@ -282,54 +313,63 @@ class _Parser:
             self.inch = g_codes["units"][0] == 200
         if "distance" in g_codes:
             self.incremental = g_codes["distance"][0] == 910
-        scale = MM_PER_INCH if self.inch else 1.0
 
+    def _set_feed(self, values: dict[str, _Word], scale: float, line: int) -> None:
         if "F" in values:
             w = values["F"]
             if w.value <= 0.0:
                 raise self.error(f"feed must be > 0, got F{w.text}", line, w.column)
             self.feed_mm_s = w.value * scale / 60.0
 
-        motion_word = None
-        if "motion" in g_codes:
-            self.motion, motion_word = g_codes["motion"][0] // 10, g_codes["motion"][1]
-
+    def _move(self, values: dict[str, _Word], motion_word: _Word | None, scale: float, line: int) -> None:
+        """Add the block's move, if it has axis or arc words, in the current motion mode."""
         axis_words = [values[k] for k in ("X", "Y") if k in values]
         arc_words = [values[k] for k in ("I", "J", "R") if k in values]
-        if axis_words or arc_words:
-            first = (axis_words + arc_words)[0]
-            if self.motion is None:
-                raise self.error(
-                    f"'{first.letter}' word without a motion mode (G0, G1, G2 or G3)", line, first.column
-                )
-            col = motion_word.column if motion_word is not None else first.column
-            if self.motion in (0, 1) and arc_words:
-                w = arc_words[0]
-                raise self.error(
-                    f"'{w.letter}' word needs G2 or G3 (motion mode is G{self.motion})", line, w.column
-                )
-            if self.motion != 0 and self.feed_mm_s is None:
-                raise self.error(
-                    f"no feed programmed: G{self.motion} needs an F word before or on the first cut move",
-                    line,
-                    col,
-                )
-            x, y = self.pos
-            if self.incremental:
-                tx = x + values["X"].value * scale if "X" in values else x
-                ty = y + values["Y"].value * scale if "Y" in values else y
-            else:
-                tx = values["X"].value * scale if "X" in values else x
-                ty = values["Y"].value * scale if "Y" in values else y
-            if self.motion in (0, 1):
-                if math.hypot(tx - x, ty - y) > _ZERO_LENGTH_MM:
-                    self._add(Line((x, y), (tx, ty)), line)
-                self.pos = (tx, ty)
-            else:
-                self._arc(values, (tx, ty), scale, line, col)
+        if not (axis_words or arc_words):
+            return
+        col = self._check_move(axis_words + arc_words, arc_words, motion_word, line)
+        x, y = self.pos
+        tx, ty = self._target(values, "X", x, scale), self._target(values, "Y", y, scale)
+        if self.motion in (0, 1):
+            if math.hypot(tx - x, ty - y) > _ZERO_LENGTH_MM:
+                self._add(Line((x, y), (tx, ty)), line)
+            self.pos = (tx, ty)
+        else:
+            self._arc(values, (tx, ty), scale, line, col)
 
-        if "stopping" in m_codes:
-            self.ended = True
+    def _check_move(
+        self, move_words: list[_Word], arc_words: list[_Word], motion_word: _Word | None, line: int
+    ) -> int:
+        """Refuse a move the modal state cannot make; return the column block-level move errors point at.
+
+        That column is the block's motion word, or its first axis or arc word when the motion mode comes
+        from an earlier block.
+        """
+        first = move_words[0]
+        if self.motion is None:
+            raise self.error(
+                f"'{first.letter}' word without a motion mode (G0, G1, G2 or G3)", line, first.column
+            )
+        col = motion_word.column if motion_word is not None else first.column
+        if self.motion in (0, 1) and arc_words:
+            w = arc_words[0]
+            raise self.error(
+                f"'{w.letter}' word needs G2 or G3 (motion mode is G{self.motion})", line, w.column
+            )
+        if self.motion != 0 and self.feed_mm_s is None:
+            raise self.error(
+                f"no feed programmed: G{self.motion} needs an F word before or on the first cut move",
+                line,
+                col,
+            )
+        return col
+
+    def _target(self, values: dict[str, _Word], letter: str, current: float, scale: float) -> float:
+        """End coordinate (mm) of the move on one axis; an axis without a word stays where it is."""
+        if letter not in values:
+            return current
+        value = values[letter].value * scale
+        return current + value if self.incremental else value
 
     def _add(self, seg: Segment, line: int) -> None:
         rapid = self.motion == 0
