@@ -164,3 +164,37 @@ def test_layer_contracts_are_kept():
 def test_no_dead_code():
     result = _run("vulture")
     assert result.returncode == 0 and not result.stdout, result.stdout + result.stderr
+
+
+# ----------------------------------------------------------------------------------------- sizes
+#: Longest function allowed outside a per-tick hot path that says so in its docstring (issue #8).
+MAX_FUNCTION_LINES = 60
+#: Longest node module: a node declares from the schema, wires the contract and calls its core.
+MAX_NODE_MODULE_LINES = 250
+
+
+def _package_modules() -> list[Path]:
+    return sorted(p for d in PACKAGE_DIRS for p in (d / d.name).rglob("*.py"))
+
+
+def test_node_modules_are_adapters():
+    nodes = [p for p in _package_modules() if p.name.endswith("_node.py")]
+    assert len(nodes) == 5, nodes
+    long = {
+        str(p.relative_to(REPO)): n
+        for p in nodes
+        if (n := len(p.read_text().splitlines())) > MAX_NODE_MODULE_LINES
+    }
+    assert not long, f"node modules over {MAX_NODE_MODULE_LINES} lines: {long}"
+
+
+def test_no_long_function_outside_a_justified_hot_path():
+    long = []
+    for path in _package_modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                doc = (ast.get_docstring(node) or "").lower()
+                if lines > MAX_FUNCTION_LINES and "per-tick hot path" not in doc:
+                    long.append(f"{path.relative_to(REPO)}:{node.lineno} {node.name} ({lines} lines)")
+    assert not long, "functions over 60 lines without a per-tick hot-path justification:\n" + "\n".join(long)

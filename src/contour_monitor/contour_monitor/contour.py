@@ -684,6 +684,10 @@ class ContourErrorEstimator:
     ) -> tuple[tuple[int, float, float, int, float], int, int]:
         """Search the segments within the window around segment ``i0``.
 
+        A per-tick hot path (every update of the monitor and of the engine's metrics): the two sides of
+        the window are walked inline on locals rather than through a helper per side, which would cost a
+        call and a tuple per segment evaluated.
+
         Returns
         -------
         best, evaluations, first
