@@ -62,7 +62,8 @@ def test_spin_until_times_out(context):
     with LockstepWaitSet(b, [sub]) as loop:
         t0 = time.monotonic()
         assert not loop.spin_until(lambda: bool(got), 0.3)
-        assert 0.25 < time.monotonic() - t0 < 2.0
+        # At least the timeout (it waited); the upper bound only says it did not hang.
+        assert 0.3 <= time.monotonic() - t0 < 30.0
         assert loop.dispatch(0.05) == 0
 
 

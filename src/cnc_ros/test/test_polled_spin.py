@@ -111,12 +111,51 @@ def test_spin_polled_runs_timers_and_services_and_stops(context):
 
     spin_polled(node, executor, 0.005, stop=stop, executor_period_s=0.1)
     assert future.done() and future.result().success
-    # Polled every 5 ms (sleep may overshoot, never undershoot on average)...
-    assert 60 <= len(polls) <= 201, len(polls)
-    # ...but the executor only every 0.1 s: the 20 Hz timer fires about 10 times in 1 s, not 20.
-    assert 6 <= len(fired) <= 12, len(fired)
+    # How often on a busy machine is wall-clock timing (the cadence has its own test below); that the
+    # timer and the service ran at all is what this test checks.
+    assert polls and fired
     node.destroy_node()
     client_node.destroy_node()
+
+
+class _FakeClock:
+    """Stands in for the ``time`` module of cnc_ros.polled_spin: sleeping advances the clock exactly."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def test_spin_polled_polls_every_period_and_spins_the_executor_every_executor_period(context, monkeypatch):
+    import cnc_ros.polled_spin
+
+    clock = _FakeClock()
+    monkeypatch.setattr(cnc_ros.polled_spin, "time", clock)
+    spins: list[float] = []
+
+    class CountingExecutor:
+        def spin_once(self, timeout_sec: float) -> None:
+            assert timeout_sec == 0.0  # never blocks the poll
+            spins.append(clock.now)
+
+    polls: list[float] = []
+
+    def stop() -> bool:
+        polls.append(clock.now)
+        return clock.now >= 1.0
+
+    node = rclpy.create_node("polled_cadence", context=context)
+    # Binary fractions, so that the clock reaches 1.0 s exactly after 256 periods.
+    spin_polled(node, CountingExecutor(), 2.0**-8, stop=stop, executor_period_s=0.125, executor_callbacks=3)
+    assert polls == [k * 2.0**-8 for k in range(257)]  # one poll per period, the last one stops
+    # The executor runs at 0, 0.125, ..., 0.875 s, three callbacks each: 8 times in 1 s, not 256.
+    assert spins == [t for t in (k * 0.125 for k in range(8)) for _ in range(3)]
+    node.destroy_node()
 
 
 def test_spin_polled_ends_when_the_context_shuts_down(context):
