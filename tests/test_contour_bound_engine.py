@@ -244,7 +244,7 @@ def test_recording_analysed_back(generated_runs, tmp_path, seed):
     assert metrics["contour_error_um"]["max"] <= tracking_um[first - d : last - d + 1].max() + 1e-6
 
 
-#: This test's ROS domain (the node tests of contour_monitor and cnc_interpolator use 60-79 each their own).
+#: This test's ROS domain, in the node tests' block (tests/node_harness.py; each file its own ids).
 MONITOR_DOMAIN = 77
 
 
@@ -254,24 +254,16 @@ def test_monitor_node_on_a_generated_program(generated_runs, tmp_path):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
-    from cnc_ros.contract import reader_qos, topic
-    from cnc_ros.harness import NodeGraph
+    from cnc_ros.contract import reader_qos
+
+    from node_harness import monitor_input_publishers, node_graph
 
     program, result = generated_runs[1]
     rec = result.record
     d = result.delay_steps
     n = result.ticks
-    g = NodeGraph(MONITOR_DOMAIN, tmp_path)
-    try:
-        info_pub, ref_pub, fb_pub, true_pub = (
-            g.node.create_publisher(msg_type, name, topic(name).qos)
-            for msg_type, name in (
-                (String, "/cnc/program_info"),
-                (JointState, "/cnc/reference"),
-                (JointState, "/drive/feedback"),
-                (JointState, "/drive/true_state"),
-            )
-        )
+    with node_graph(MONITOR_DOMAIN, tmp_path) as g:
+        info_pub, ref_pub, fb_pub, true_pub = monitor_input_publishers(g)
         contour: dict[int, tuple[float, float]] = {}
         tracking: dict[int, tuple[float, float]] = {}
 
@@ -322,8 +314,6 @@ def test_monitor_node_on_a_generated_program(generated_runs, tmp_path):
             len(contour),
             len(tracking),
         )
-    finally:
-        g.close()
 
     assert sorted(contour) == list(range(n)) and sorted(tracking) == list(range(d, n))
     e = np.array([contour[k] for k in range(n)]) * 1e3  # mm: encoder, true position

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -24,6 +23,8 @@ from std_srvs.srv import Trigger
 from cnc_core.config import apply_overrides, load_config
 from cnc_interpolator.build import build_interpolator
 from cnc_ros.harness import NodeGraph, NodeProcess
+
+from node_harness import node_graph
 
 LOOKAHEAD = 10
 TIMEOUT_S = 30.0  # generous: a busy two-core machine
@@ -41,21 +42,10 @@ PARAMS = [arg for o in OVERRIDES for arg in ("-p", o.replace("=", ":="))] + [
 TS_NS = 1_000_000  # the shipped machine's Ts = 1 ms
 
 
-class Graph(NodeGraph):
-    """The shared harness, on this file's range of domain ids (60-79)."""
-
-    def __init__(self, domain_id: int, tmp_path: Path) -> None:
-        assert 60 <= domain_id <= 79
-        super().__init__(domain_id, tmp_path)
-
-
 @pytest.fixture
 def graph(request, tmp_path):
-    g = Graph(request.param, tmp_path)
-    try:
+    with node_graph(request.param, tmp_path) as g:
         yield g
-    finally:
-        g.close()
 
 
 def _tick(msg: JointState) -> int:
@@ -65,7 +55,7 @@ def _tick(msg: JointState) -> int:
 class Listener:
     """The test's side of the graph: /clock out; /cnc/reference and /cnc/program_info in."""
 
-    def __init__(self, g: Graph, depth: int = 1000) -> None:
+    def __init__(self, g: NodeGraph, depth: int = 1000) -> None:
         self.refs: list[JointState] = []
         self.infos: list[dict] = []
         latched = QoSProfile(
@@ -95,7 +85,7 @@ def _waiting_reports(node: NodeProcess) -> list[str]:
     return re.findall(r"waiting for /clock \(the plant\): ticks up to (-?\d+)", node.output())
 
 
-def _set_string(graph: Graph, name: str, value: str) -> bool:
+def _set_string(graph: NodeGraph, name: str, value: str) -> bool:
     request = SetParameters.Request()
     request.parameters = [
         Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value))
@@ -103,7 +93,7 @@ def _set_string(graph: Graph, name: str, value: str) -> bool:
     return graph.call(SetParameters, "/interpolator/set_parameters", request).results[0].successful
 
 
-def _sent_so_far(graph: Graph) -> int:
+def _sent_so_far(graph: NodeGraph) -> int:
     """How many references the node has sent, from the answer of ~/load (the program must be over)."""
     r = graph.call(Trigger, "/interpolator/load", Trigger.Request())
     assert r.success, r.message

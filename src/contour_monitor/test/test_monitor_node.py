@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,26 +13,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from cnc_interpolator.toolpath import paper_circle
-from cnc_ros.contract import reader_qos, topic
-from cnc_ros.harness import NodeGraph
+from cnc_ros.contract import reader_qos
 from contour_monitor.analysis import metrics_from_arrays
 
-
-class Graph(NodeGraph):
-    """The shared harness, on this file's range of domain ids (60-79)."""
-
-    def __init__(self, domain_id: int, tmp_path: Path) -> None:
-        assert 60 <= domain_id <= 79
-        super().__init__(domain_id, tmp_path)
+from node_harness import contract_publishers, monitor_input_publishers, node_graph
 
 
 @pytest.fixture
 def graph(request, tmp_path):
-    g = Graph(request.param, tmp_path)
-    try:
+    with node_graph(request.param, tmp_path) as g:
         yield g
-    finally:
-        g.close()
 
 
 def _stamp(msg, k: int) -> None:
@@ -50,16 +39,7 @@ def test_radial_offset_gives_contour_error(graph):
     n, start, end, d = 400, 60, 340, 2
     offset_mm = 0.030
     g = graph
-    # The publishers of the graph's contract, as the interpolator and the plant offer them.
-    info_pub, ref_pub, fb_pub, true_pub = (
-        g.node.create_publisher(msg_type, name, topic(name).qos)
-        for msg_type, name in (
-            (String, "/cnc/program_info"),
-            (JointState, "/cnc/reference"),
-            (JointState, "/drive/feedback"),
-            (JointState, "/drive/true_state"),
-        )
-    )
+    info_pub, ref_pub, fb_pub, true_pub = monitor_input_publishers(g)
     contour: list[Vector3Stamped] = []
     tracking: list[JointState] = []
     stats: list[DiagnosticArray] = []
@@ -198,7 +178,6 @@ def test_monitor_without_peers_says_what_it_waits_for(graph):
     # Said again every few seconds, not once.
     assert graph.spin_until(lambda: monitor.output().count(waiting) >= 2, 60.0), monitor.tail()
     # Once the interpolator's topics have a publisher, only the plant's are missing.
-    graph.node.create_publisher(String, "/cnc/program_info", topic("/cnc/program_info").qos)
-    graph.node.create_publisher(JointState, "/cnc/reference", topic("/cnc/reference").qos)
+    contract_publishers(graph, (String, "/cnc/program_info"), (JointState, "/cnc/reference"))
     rest = "waiting for a publisher of /drive/feedback, /drive/true_state\n"
     assert graph.spin_until(lambda: rest in monitor.output(), 60.0), monitor.tail()

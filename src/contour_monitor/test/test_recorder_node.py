@@ -26,14 +26,7 @@ from cnc_ros.harness import NodeGraph
 from contour_monitor.analysis import mcap_file_of
 from contour_monitor.mcap_writer import read_rosbag2_metadata
 
-
-class Graph(NodeGraph):
-    """The shared harness, on this file's range of domain ids (60-79)."""
-
-    def __init__(self, domain_id: int, tmp_path: Path) -> None:
-        assert 60 <= domain_id <= 79
-        super().__init__(domain_id, tmp_path)
-
+from node_harness import contract_publishers, node_graph
 
 N = 300
 #: What the test's publisher of a topic outside the contract offers (found by discovery).
@@ -45,16 +38,14 @@ UNPUBLISHED = (
 )
 
 
-def _record(g: Graph, output: Path, fmt: str) -> str:
+def _record(g: NodeGraph, output: Path, fmt: str) -> str:
     """Publish a known stream with the contract's QoS to a recorder writing ``output``; its output."""
-    info, clock, fb, contour = (
-        g.node.create_publisher(msg_type, name, topic(name).qos)
-        for msg_type, name in (
-            (String, "/cnc/program_info"),
-            (Clock, "/clock"),
-            (JointState, "/drive/feedback"),
-            (Vector3Stamped, "/monitor/contour_error"),
-        )
+    info, clock, fb, contour = contract_publishers(
+        g,
+        (String, "/cnc/program_info"),
+        (Clock, "/clock"),
+        (JointState, "/drive/feedback"),
+        (Vector3Stamped, "/monitor/contour_error"),
     )
     info.publish(String(data='{"path": "circle"}'))  # before the recorder exists: latched
     extra = g.node.create_publisher(String, "/extra/notes", EXTRA_QOS)  # found by discovery
@@ -120,11 +111,8 @@ def two_recordings(tmp_path_factory):
     paths = (tmp_path / "run.mcap", tmp_path / "bag")
     outputs = []
     for domain, path, fmt in ((70, paths[0], "file"), (71, paths[1], "bag_directory")):
-        g = Graph(domain, tmp_path)
-        try:
+        with node_graph(domain, tmp_path) as g:
             outputs.append(_record(g, path, fmt))
-        finally:
-            g.close()
     return paths, outputs
 
 
