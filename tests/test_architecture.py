@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from repository import PACKAGES, REPO
+
 BIN = Path(sys.executable).parent
 PACKAGE_DIRS = sorted(p.parent for p in (REPO / "src").glob("*/package.xml"))
 
@@ -127,15 +128,7 @@ def test_the_import_collector_sees_every_required_import_and_only_those():
 
 
 def test_every_package_under_src_is_checked():
-    assert {p.name for p in PACKAGE_DIRS} == {
-        "cnc_core",
-        "cnc_ros",
-        "cnc_interpolator",
-        "axis_servo",
-        "drive_plant_sim",
-        "contour_monitor",
-        "cnc_bringup",
-    }
+    assert {p.name for p in PACKAGE_DIRS} == set(PACKAGES)
 
 
 @pytest.mark.parametrize("package_dir", PACKAGE_DIRS, ids=lambda p: p.name)

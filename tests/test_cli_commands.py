@@ -21,6 +21,7 @@ from cnc_bringup.table2 import TABLE2
 from cnc_core.config import default_config_path, load_config
 
 import paper
+from repository import dotted_leaves
 
 STATS = ("max", "rms")
 COLUMNS = ("contour", "tracking_x", "tracking_y")
@@ -89,16 +90,6 @@ def test_compare_refuses_zero_seeds(capsys):
     assert "--seeds" in capsys.readouterr().err
 
 
-def _flatten(mapping, prefix=""):
-    out = {}
-    for key, value in mapping.items():
-        if isinstance(value, dict):
-            out.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
 NODES = ("plant", "/axis_x/servo", "/axis_y/servo", "interpolator", "monitor")
 
 
@@ -126,7 +117,7 @@ def _lookup(node_params, dotted):
 
 def _required(machine, node):
     """machine.yaml's keys (dotted) each node needs."""
-    leaves = _flatten(machine)
+    leaves = dict(dotted_leaves(machine))
     axes = list(machine["axes"])
     if node == "plant":
         # The physics: every axis but α of Eq. 33 (the servo's feedforward), and the milling force.
@@ -170,7 +161,7 @@ def test_params_is_a_ros2_parameter_file_of_machine_yaml(capsys, tmp_path, path,
             assert isinstance(value, (bool, int, float, str, list)), (node, name)
             if isinstance(value, list):
                 assert len({type(v) for v in value}) <= 1, (node, name)
-    leaves = _flatten(machine)
+    leaves = dict(dotted_leaves(machine))
     for node in NODES:
         node_params = _effective(params, node)
         for key in _required(machine, node):

@@ -19,6 +19,8 @@ from cnc_bringup.cli import main
 from cnc_core.config import default_config_path, machine_fields
 from cnc_core.parameters import RUN_PARAMETERS
 
+from repository import dotted_leaves
+
 CONFIG = Path(__file__).resolve().parents[1] / "src" / "cnc_bringup" / "config"
 MACHINE = yaml.safe_load(default_config_path().read_text())
 NODES = {"plant": "plant", "/axis_x/servo": "servo", "/axis_y/servo": "servo"}
@@ -30,16 +32,6 @@ def _cnc_params(*args: str) -> str:
     with contextlib.redirect_stdout(out):
         assert main(["params", *args]) == 0
     return out.getvalue()
-
-
-def _flatten(mapping, prefix=""):
-    out = {}
-    for key, value in mapping.items():
-        if isinstance(value, dict):
-            out.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
 
 
 def test_shipped_nodes_yaml_is_what_cnc_params_writes():
@@ -66,7 +58,7 @@ def test_sections_come_from_the_schema():
 def test_machine_section_holds_machine_yaml():
     machine = yaml.safe_load(_cnc_params())["/**"]["ros__parameters"]
     assert machine["axis_names"] == ["x", "y"]  # strings: a bare y would be a YAML 1.1 boolean
-    for key, value in _flatten({k: v for k, v in MACHINE.items()}).items():
+    for key, value in dotted_leaves(MACHINE):
         assert machine[key] == value, key
 
 

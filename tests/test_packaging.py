@@ -9,16 +9,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-PACKAGES = (
-    "cnc_core",
-    "cnc_ros",
-    "cnc_interpolator",
-    "axis_servo",
-    "drive_plant_sim",
-    "contour_monitor",
-    "cnc_bringup",
-)
+from repository import PACKAGES, REPO
 
 
 def readme_executables() -> list[tuple[str, str]]:
