@@ -1,23 +1,15 @@
 """The one-step integration far from rest agrees with the sub-stepped integration it replaces."""
 
+import dataclasses
+
 import numpy as np
 
-from cnc_core.friction import FrictionParameters
-from drive_plant_sim.drive import AxisDrive, DriveParameters
+from drive_plant_sim.drive import AxisDrive
 
-X = DriveParameters(
-    amplifier_gain_a_per_v=6.4898,
-    torque_constant_nm_per_a=0.4769,
-    inertia_kg_m2=0.007650,
-    viscous_friction_nm_s_per_rad=0.0321,
-    screw_pitch_mm=10.0,
-    encoder_counts_per_rev=4096,
-    dac_bits=16,
-    dac_range_v=10.0,
-    current_limit_a=50.0,
-    tachometer_noise_variance_rad2_s2=0.0,
-    friction=FrictionParameters(3.647, -2.702, 2.0, -2.0, 2.205, -1.656, 2.0, -2.0),
-)
+from .conftest import X_AXIS
+
+# The x axis of the paper (conftest.py), with a noiseless tachometer.
+X = dataclasses.replace(X_AXIS, tachometer_noise_variance_rad2_s2=0.0)
 
 
 def _run(fast_velocity_factor, substeps):
