@@ -7,24 +7,14 @@ import numpy as np
 import pytest
 
 from cnc_interpolator.gcode import parse_gcode
-from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
+from cnc_interpolator.interpolator import Interpolator
 from cnc_interpolator.toolpath import Line, Toolpath, paper_circle, paper_diamond
 
-F, A, J = 170.0, 2000.0, 50000.0
-TS = 0.001
+from .conftest import SETTINGS, TS, A, F, J
+
 # Accelerating from rest to F and back to rest takes F/A + A/J = 0.125 s and covers F (F/A + A/J) = 21.25 mm,
 # so a rest-to-rest move of L >= 21.25 mm lasts L/F + F/A + A/J.
 RAMP_S = F / A + A / J
-# Section 5's limits and 5° corner threshold; rests of 50 and 100 ticks, short enough to keep tests fast.
-SETTINGS = InterpolatorSettings(
-    sample_period_s=TS,
-    feed_mm_s=F,
-    acceleration_mm_s2=A,
-    jerk_mm_s3=J,
-    corner_stop_angle_deg=5.0,
-    dwell_before_s=0.05,
-    dwell_after_s=0.1,
-)
 
 
 def full_profile_duration(L):

@@ -4,20 +4,12 @@ import math
 
 import pytest
 
-from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
+from cnc_interpolator.interpolator import Interpolator
 from cnc_interpolator.lookahead import Program, ReferenceStream, last_tick_allowed
 from cnc_interpolator.toolpath import paper_circle
 
-F, A, J, TS = 170.0, 2000.0, 50000.0, 0.001  # Section 5
-SETTINGS = InterpolatorSettings(
-    sample_period_s=TS,
-    feed_mm_s=F,
-    acceleration_mm_s2=A,
-    jerk_mm_s3=J,
-    corner_stop_angle_deg=5.0,
-    dwell_before_s=0.05,
-    dwell_after_s=0.1,
-)
+from .conftest import SETTINGS, TS, A, F, J
+
 # The circle's motion: 2π·35 mm at F plus the ramps F/A + A/J (rest to rest) = 1.418597 s.
 MOTION_S = 2 * math.pi * 35.0 / F + F / A + A / J
 # 50 ticks at rest, the motion rounded up to a tick, the first tick at rest, 100 more at rest.

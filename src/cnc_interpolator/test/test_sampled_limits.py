@@ -25,21 +25,11 @@ import math
 import numpy as np
 import pytest
 
-from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
+from cnc_interpolator.interpolator import Interpolator
 from cnc_interpolator.toolpath import paper_circle, paper_diamond
 
-# Section 5 of the paper (and machine.yaml's trajectory block): feed, tangential acceleration, jerk; Ts.
-F, A, J = 170.0, 2000.0, 50000.0
-TS = 0.001
-SETTINGS = InterpolatorSettings(
-    sample_period_s=TS,
-    feed_mm_s=F,
-    acceleration_mm_s2=A,
-    jerk_mm_s3=J,
-    corner_stop_angle_deg=5.0,  # machine.yaml: the diamond's 90° corners come to rest
-    dwell_before_s=0.05,  # short rests around the motion: they only have to hold the end points
-    dwell_after_s=0.1,
-)
+from .conftest import SETTINGS, TS, A, F, J
+
 SLACK = 1e-6  # relative, for round-off only (module docstring)
 
 
