@@ -136,9 +136,7 @@ def test_orientation_and_area():
 @pytest.mark.parametrize("reverse", [False, True])
 @pytest.mark.parametrize("angle_deg", [-90.0, 0.0, 37.0, 90.0, 180.0, 269.9])
 def test_paper_circle_sign(angle_deg, reverse):
-    tp = paper_circle()
-    if reverse:
-        tp = reversed_path(tp)
+    tp = reversed_path(paper_circle()) if reverse else paper_circle()
     a = math.radians(angle_deg)
     out = (35.03 * math.cos(a), 35.03 * math.sin(a))
     inn = (34.99 * math.cos(a), 34.99 * math.sin(a))
@@ -153,9 +151,7 @@ VERTICES = [(0.0, -H), (H, 0.0), (0.0, H), (-H, 0.0)]  # bottom, right, top, lef
 @pytest.mark.parametrize("reverse", [False, True])
 @pytest.mark.parametrize("side", range(4))
 def test_paper_diamond_sign_near_sides(side, reverse):
-    tp = paper_diamond()
-    if reverse:
-        tp = reversed_path(tp)
+    tp = reversed_path(paper_diamond()) if reverse else paper_diamond()
     a, b = VERTICES[side], VERTICES[(side + 1) % 4]
     mid = np.array([(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0])
     outward = mid / np.linalg.norm(mid)
@@ -169,9 +165,7 @@ def test_paper_diamond_sign_near_sides(side, reverse):
 @pytest.mark.parametrize("reverse", [False, True])
 @pytest.mark.parametrize("vertex", range(4))
 def test_paper_diamond_sign_near_vertices(vertex, reverse):
-    tp = paper_diamond()
-    if reverse:
-        tp = reversed_path(tp)
+    tp = reversed_path(paper_diamond()) if reverse else paper_diamond()
     v = np.array(VERTICES[vertex])
     radial = v / np.linalg.norm(v)
     tangential = np.array([-radial[1], radial[0]])
@@ -241,9 +235,7 @@ def test_stadium_random_points_closed_form(ccw):
 @pytest.mark.parametrize("offset", [0.03, -0.01, 2.0, -5.0])
 @pytest.mark.parametrize("reverse", [False, True])
 def test_estimator_circle_offset(offset, reverse):
-    tp = paper_circle()
-    if reverse:
-        tp = reversed_path(tp)
+    tp = reversed_path(paper_circle()) if reverse else paper_circle()
     n = 2000
     sgn = -1.0 if reverse else 1.0
     th = -math.pi / 2.0 + sgn * np.linspace(0.0, 2.0 * math.pi, n)
