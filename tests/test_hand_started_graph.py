@@ -20,9 +20,10 @@ from cnc_core.config import load_config
 from cnc_ros.contract import reader_qos
 from cnc_ros.harness import NodeGraph, NodeProcess, domain_processes, stop_processes
 
+from repository import REPO
+
 pytestmark = pytest.mark.slow
 
-REPO = Path(__file__).resolve().parents[1]
 #: The README's lines, from the repository's root, each in its own terminal (the recorder first, the
 #: plant, which starts the ticks once its peers are there, last).
 README_LINES = (
