@@ -450,15 +450,15 @@ def _node_value(node: yaml.Node) -> Any:
     return yaml.constructor.SafeConstructor().construct_object(node, deep=True)
 
 
+def _unexpected(node: yaml.Node, name: str, key: str, expected: str) -> ConfigError:
+    """The error for a node of the wrong kind at ``key``: what was expected, and what the file holds."""
+    return ConfigError(name, _line(node), key, f"expected {expected}, got {_show(_node_value(node))}")
+
+
 def _check_mapping(node: yaml.Node, schema: Mapping[str, Any], name: str, prefix: str) -> dict[str, Any]:
     where = prefix.rstrip(".") or "(top level)"
     if not isinstance(node, yaml.MappingNode):
-        raise ConfigError(
-            name,
-            _line(node),
-            where,
-            f"expected a mapping with keys {', '.join(schema)}, got {_show(_node_value(node))}",
-        )
+        raise _unexpected(node, name, where, f"a mapping with keys {', '.join(schema)}")
     out: dict[str, Any] = {}
     for key_node, value_node in node.value:
         key = _node_value(key_node)
@@ -474,12 +474,7 @@ def _check_mapping(node: yaml.Node, schema: Mapping[str, Any], name: str, prefix
             out[key] = _check_mapping(value_node, spec, name, full + ".")
         else:
             if not isinstance(value_node, yaml.ScalarNode):
-                raise ConfigError(
-                    name,
-                    _line(value_node),
-                    full,
-                    f"expected a single value ({spec.range_text()}), got {_show(_node_value(value_node))}",
-                )
+                raise _unexpected(value_node, name, full, f"a single value ({spec.range_text()})")
             value = _node_value(value_node)
             problem = spec.check(value)
             if problem:
