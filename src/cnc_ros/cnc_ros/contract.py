@@ -6,9 +6,12 @@ message counts it expects from ``per_tick``.
 
 Every topic is reliable: the lockstep cannot lose a tick. Publishers keep 10 000 samples, so that a
 background reader (monitor, recorder) that falls behind loses nothing while it is less than 10 s behind
-at 1 kHz; those readers keep up to 30 000. ``/cnc/reference`` is transient local, so that a servo that
-matches late still receives every reference published before, and holds twice the interpolator's
-largest lookahead.
+at 1 kHz; those readers keep up to 30 000. Every publisher is transient local, so that a reader that
+matches late (the recorder discovering a servo after tick 0 in a graph started by hand, a
+``ros2 bag record`` started a moment after the run) still receives what it missed, as long as it is
+within those 10 000 samples: without it, the first ticks of a topic were lost whenever discovery
+between two processes finished after the plant's first tick. ``/cnc/reference`` holds twice the
+interpolator's largest lookahead, so that a servo that matches late receives every reference.
 """
 
 from __future__ import annotations
@@ -67,35 +70,35 @@ CONTRACT: tuple[TopicSpec, ...] = (
     TopicSpec(
         "/drive/feedback",
         _JS,
-        _qos(PUBLISHER_DEPTH),
+        _qos(PUBLISHER_DEPTH, transient_local=True),
         True,
         description="encoder position [m], tachometer velocity [rad/s]",
     ),
     TopicSpec(
         "/clock",
         "rosgraph_msgs/msg/Clock",
-        _qos(PUBLISHER_DEPTH),
+        _qos(PUBLISHER_DEPTH, transient_local=True),
         True,
         description="simulated time, one tick per servo period; one more at the end",
     ),
     TopicSpec(
         "/drive/true_state",
         _JS,
-        _qos(PUBLISHER_DEPTH),
+        _qos(PUBLISHER_DEPTH, transient_local=True),
         True,
         description="true position [m], velocity [rad/s], disturbance torque [N·m]",
     ),
     TopicSpec(
         "/axis_{axis}/command",
         _JS,
-        _qos(PUBLISHER_DEPTH),
+        _qos(PUBLISHER_DEPTH, transient_local=True),
         True,
         description="amplifier command [V] after DAC quantisation and saturation",
     ),
     TopicSpec(
         "/axis_{axis}/estimate",
         _JS,
-        _qos(PUBLISHER_DEPTH),
+        _qos(PUBLISHER_DEPTH, transient_local=True),
         True,
         description="Kalman estimate x^ [m], w^ [rad/s], d^ [V]",
     ),
@@ -116,21 +119,21 @@ CONTRACT: tuple[TopicSpec, ...] = (
     TopicSpec(
         "/monitor/contour_error",
         "geometry_msgs/msg/Vector3Stamped",
-        _qos(PUBLISHER_DEPTH),
+        _qos(PUBLISHER_DEPTH, transient_local=True),
         True,
         description="contour error [m]: x from the encoder, y from the true position",
     ),
     TopicSpec(
         "/monitor/tracking_error",
         _JS,
-        _qos(PUBLISHER_DEPTH),
+        _qos(PUBLISHER_DEPTH, transient_local=True),
         True,
         description="reference(k - d) - encoder(k) [m]",
     ),
     TopicSpec(
         "/monitor/statistics",
         "diagnostic_msgs/msg/DiagnosticArray",
-        _qos(PUBLISHER_DEPTH),
+        _qos(PUBLISHER_DEPTH, transient_local=True),
         False,
         description="running max, rms, count per metric; every 100 ticks and at the end",
     ),
