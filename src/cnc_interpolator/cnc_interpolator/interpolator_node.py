@@ -38,7 +38,6 @@ import json
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -51,7 +50,7 @@ from cnc_interpolator.gcode import GCodeError
 from cnc_interpolator.lookahead import Program, ReferenceStream
 from cnc_ros.contract import reader_qos, topic
 from cnc_ros.parameters import ParameterError, accept_updates, declare_node_parameters
-from cnc_ros.polled_spin import spin_polled
+from cnc_ros.polled_spin import run_polled_node
 from cnc_ros.wire import JointStateEncoder, WireFormatError, decode_clock
 
 __all__ = ["InterpolatorNode", "main"]
@@ -165,31 +164,25 @@ class InterpolatorNode(Node):
         return response
 
 
-def main(args: list[str] | None = None) -> int:
-    """``interpolator --ros-args ...``: spin the node, polled (:func:`~cnc_ros.polled_spin.spin_polled`)."""
-    rclpy.init(args=args)
-    node = None
+class _ProgramError(Exception):
+    """The program the node is to start with cannot be loaded."""
+
+
+def _start() -> InterpolatorNode:
+    """The node; a bad parameter refuses as itself, any other error of the start as the program's."""
     try:
-        try:
-            node = InterpolatorNode()
-        except ParameterError as exc:
-            print(f"interpolator: {exc}", file=sys.stderr)
-            return 2
-        except (GCodeError, OSError, ValueError) as exc:
-            print(f"interpolator: cannot load the program: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        # Off the critical path: a lookahead of many ticks lets it wake every few ms, not every tick.
-        spin_polled(node, executor, POLL_PERIOD_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+        return InterpolatorNode()
+    except ParameterError:
+        raise
+    except (GCodeError, OSError, ValueError) as exc:
+        raise _ProgramError(f"cannot load the program: {exc}") from None
+
+
+def main(args: list[str] | None = None) -> int:
+    """``interpolator --ros-args ...``: the node, polled (:func:`~cnc_ros.polled_spin.run_polled_node`)."""
+    rclpy.init(args=args)
+    # Off the critical path: a lookahead of many ticks lets it wake every few ms, not every tick.
+    return run_polled_node("interpolator", _start, POLL_PERIOD_S, (ParameterError, _ProgramError))
 
 
 if __name__ == "__main__":

@@ -14,16 +14,19 @@ what arrives in one period.
 from __future__ import annotations
 
 import gc
+import sys
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
 import rclpy
-from rclpy.executors import Executor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-__all__ = ["spin_polled", "take_all", "take_queued"]
+__all__ = ["run_polled_node", "spin_polled", "take_all", "take_queued"]
+
+NodeT = TypeVar("NodeT", bound=Node)
 
 
 def take_queued(subscription: Subscription, deliver: Callable[[Any], None] | None = None) -> int:
@@ -98,3 +101,60 @@ def spin_polled(
             time.sleep(delay)
         else:
             next_wake = time.monotonic()  # behind: do not try to catch up with a burst of empty polls
+
+
+def run_polled_node(
+    name: str,
+    make_node: Callable[[], NodeT],
+    period_s: float,
+    refusals: tuple[type[Exception], ...],
+    *,
+    stop: Callable[[], bool] = lambda: False,
+    finish: Callable[[NodeT], None] | None = None,
+    teardown: Callable[[NodeT], None] | None = None,
+) -> int:
+    """The ``main`` of a polled node: build it, spin it with :func:`spin_polled`, take it down.
+
+    rclpy must be initialised (each node chooses its signal handling). A shutdown or Ctrl-C ends the
+    spin quietly; an error of ``refusals``, while building or running the node, is one line
+    ``<name>: <error>`` on stderr and exit code 2; any other error propagates.
+
+    Parameters
+    ----------
+    name
+        The executable's name, first on its error line.
+    make_node
+        Builds the node.
+    period_s, stop
+        As for :func:`spin_polled`.
+    finish
+        Called with the node when the spin ended by ``stop()`` or shutdown (not on Ctrl-C or an error).
+    teardown
+        Called with the node, if it was built, before it is destroyed, whatever ended the spin.
+
+    Returns
+    -------
+    int
+        The exit code: 0, or 2 after a refusal.
+    """
+    node = None
+    try:
+        node = make_node()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spin_polled(node, executor, period_s, stop=stop)
+        if finish is not None:
+            finish(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except refusals as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            if teardown is not None:
+                teardown(node)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0

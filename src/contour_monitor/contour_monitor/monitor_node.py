@@ -36,7 +36,6 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -45,7 +44,7 @@ from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
 from cnc_ros.contract import BACKGROUND_READER_DEPTH, reader_qos, topic
 from cnc_ros.parameters import ParameterError, declare_node_parameters
 from cnc_ros.peers import report_missing_publishers
-from cnc_ros.polled_spin import spin_polled
+from cnc_ros.polled_spin import run_polled_node
 from cnc_ros.wire import JointStateEncoder, WireFormatError, decode_joint_state, encode_vector3_stamped
 from contour_monitor.monitor_core import PATH_AXES, MonitorCore, TickErrors, load_toolpath
 
@@ -194,32 +193,22 @@ class MonitorNode(Node):
         return 1e6 * self.callback_seconds / processed if processed else math.nan
 
 
+def _say_cost(node: MonitorNode) -> None:
+    """What processing cost the monitor per tick, on stderr, once it processed any."""
+    if node.core.processed:
+        print(
+            f"monitor: {node.core.processed} ticks, {node.per_tick_cost_us():.1f} us per tick",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 def main(args: list[str] | None = None) -> int:
     """``monitor --ros-args ...``: spin the node, polled, until shut down."""
     rclpy.init(args=args)
-    node = None
-    try:
-        node = MonitorNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin_polled(node, executor, POLL_PERIOD_S)  # off the critical path: wake every few ms
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ParameterError, OSError, ValueError) as exc:
-        print(f"monitor: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            if node.core.processed:
-                print(
-                    f"monitor: {node.core.processed} ticks, {node.per_tick_cost_us():.1f} us per tick",
-                    file=sys.stderr,
-                    flush=True,
-                )
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    return run_polled_node(
+        "monitor", MonitorNode, POLL_PERIOD_S, (ParameterError, OSError, ValueError), teardown=_say_cost
+    )
 
 
 if __name__ == "__main__":

@@ -36,7 +36,6 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -47,7 +46,7 @@ from cnc_ros.canonical import CdrCanonicalizer, message_class, stamp_ns, starts_
 from cnc_ros.contract import contract_topics, reader_qos, topic
 from cnc_ros.parameters import ParameterError, declare_node_parameters
 from cnc_ros.peers import report_missing_publishers
-from cnc_ros.polled_spin import spin_polled, take_all
+from cnc_ros.polled_spin import run_polled_node, take_all
 from contour_monitor.log_order import LogOrder
 from contour_monitor.mcap_writer import Ros2McapWriter, offered_qos_yaml
 
@@ -114,6 +113,7 @@ class RecorderNode(Node):
         # before the recorder has what they sent (a reliable writer's unacknowledged samples die with it).
         self._progress = self.create_publisher(String, _PROGRESS, topic(_PROGRESS).qos)
         self.create_timer(0.2, self._publish_progress)
+        self.started = (time.perf_counter(), time.process_time())  #: wall and CPU clocks, for the last line
 
     # -- subscriptions --------------------------------------------------------------------------------
     def _add(self, name: str, type_name: str, qos_text: str, qos: QoSProfile) -> None:
@@ -207,40 +207,38 @@ class RecorderNode(Node):
         return {t: ch.received for t, ch in self.channels.items() if ch is not None}
 
 
+def _finish(node: RecorderNode) -> None:
+    """After the loop: take what is still queued, close the file, and say what it holds."""
+    drained = node.drain()
+    node.close()
+    counts = node.counts()
+    total = sum(counts.values())
+    t0, cpu0 = node.started
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+    per_msg = 1e6 * node.callback_seconds / total if total else 0.0
+    print(
+        f"recorder: wrote {total} messages to {node.writer.path} ({drained} drained at shutdown; "
+        f"{per_msg:.1f} us per message in callbacks; {cpu:.2f} s CPU in {wall:.1f} s) {counts}",
+        flush=True,
+    )
+
+
 def main(args: list[str] | None = None) -> int:
     """``recorder --ros-args -p output:=run.mcap``: record until SIGINT/SIGTERM, then close cleanly."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, _frame: stop.append(signum))
-    node = None
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        t0, cpu0 = time.perf_counter(), time.process_time()
-        spin_polled(node, executor, POLL_PERIOD_S, stop=lambda: bool(stop))
-        drained = node.drain()
-        node.close()
-        counts = node.counts()
-        total = sum(counts.values())
-        wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
-        per_msg = 1e6 * node.callback_seconds / total if total else 0.0
-        print(
-            f"recorder: wrote {total} messages to {node.writer.path} ({drained} drained at shutdown; "
-            f"{per_msg:.1f} us per message in callbacks; {cpu:.2f} s CPU in {wall:.1f} s) {counts}",
-            flush=True,
-        )
-    except (ParameterError, ValueError, FileExistsError, FileNotFoundError) as exc:
-        print(f"recorder: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    refusals = (ParameterError, ValueError, FileExistsError, FileNotFoundError)
+    return run_polled_node(
+        "recorder",
+        RecorderNode,
+        POLL_PERIOD_S,
+        refusals,
+        stop=lambda: bool(stop),
+        finish=_finish,
+        teardown=RecorderNode.close,
+    )
 
 
 if __name__ == "__main__":
