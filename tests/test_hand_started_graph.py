@@ -7,7 +7,6 @@ strategy, topic by topic and payload by payload. Own ROS_DOMAIN_ID (85-86), loca
 process is stopped at the end and none may be left.
 """
 
-import json
 import shlex
 import time
 from pathlib import Path
@@ -15,9 +14,8 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from cnc_bringup.graph import GraphRunner
+from cnc_bringup.graph import GraphRunner, RunProgress
 from cnc_core.config import load_config
-from cnc_ros.contract import reader_qos
 from cnc_ros.harness import NodeGraph, NodeProcess, domain_processes, stop_processes
 
 from repository import REPO
@@ -57,35 +55,6 @@ def _messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
-class _Watch:
-    """The plant's /diagnostics and the recorder's progress, seen from the test's driver node."""
-
-    def __init__(self, graph: NodeGraph) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        from std_msgs.msg import String
-
-        self.plant: dict[str, str] = {}
-        self.counts: dict[str, int] = {}
-        graph.node.create_subscription(
-            DiagnosticArray, "/diagnostics", self._on_diagnostics, reader_qos("/diagnostics")
-        )
-        graph.node.create_subscription(
-            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress")
-        )
-
-    def _on_diagnostics(self, msg) -> None:
-        for status in msg.status:
-            if status.name == "plant":
-                self.plant.update({kv.key: kv.value for kv in status.values})
-
-    def _on_progress(self, msg) -> None:
-        self.counts = json.loads(msg.data)["counts"]
-
-    def holds(self, expected: dict[str, int]) -> bool:
-        """The recorder has at least the ``expected`` number of messages of every topic."""
-        return all(self.counts.get(t, 0) >= n for t, n in expected.items())
-
-
 def _start_as_written(workdir: Path, domain: int) -> list[NodeProcess]:
     # The lines are relative to the repository's root; the recorder writes circle.mcap into its working
     # directory. A directory that links the root's .venv and src runs them verbatim without writing there.
@@ -111,17 +80,17 @@ def _run_by_hand(tmp_path: Path, domain: int, expected: dict[str, int]) -> Path:
     graph = NodeGraph(domain, tmp_path)
     procs: list[NodeProcess] = []
     try:
-        watch = _Watch(graph)
+        progress = RunProgress(graph.node)
         procs = _start_as_written(workdir, domain)
         deadline = time.monotonic() + RUN_TIMEOUT_S
-        while "wall_s" not in watch.plant:  # the plant's report at the end of its ticks
+        while "wall_s" not in progress.diagnostics:  # the plant's report at the end of its ticks
             assert time.monotonic() < deadline, "the plant did not finish the circle: " + procs[-1].tail(30)
-            graph.spin_until(lambda: "wall_s" in watch.plant, 1.0)
+            graph.spin_until(lambda: "wall_s" in progress.diagnostics, 1.0)
             _fail_if_one_exited(procs)
-        assert int(watch.plant["ticks"]) == expected["/drive/feedback"]
+        assert int(progress.diagnostics["ticks"]) == expected["/drive/feedback"]
         # The plant stops by itself: no tick beyond its last, however long we wait for the recorder. What
         # never arrives is named by the comparison with `cnc run`'s recording.
-        graph.spin_until(lambda: watch.holds(expected), DRAIN_TIMEOUT_S)
+        graph.spin_until(lambda: progress.holds(expected), DRAIN_TIMEOUT_S)
         _fail_if_one_exited(procs)
     finally:
         # As the runner does: every node on SIGINT, the recorder (the first line) last, so that it drains

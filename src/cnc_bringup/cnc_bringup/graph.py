@@ -267,7 +267,7 @@ class GraphRunner:
         expected = self.expected_counts()
         deadline = time.monotonic() + self.DRAIN_TIMEOUT_S
         while time.monotonic() < deadline:
-            if all(watcher.recorded.get(t, 0) >= n for t, n in expected.items()):
+            if watcher.holds(expected):
                 break
             watcher.spin_once(0.05)
         # CPU each node spent on the ticks (start-up excluded), in µs per tick: where the time goes.
@@ -395,32 +395,27 @@ class _StallCheck:
             )
 
 
-class _ProgressWatcher:
-    """A small rclpy node of the runner: the recorder's progress and the plant's /diagnostics."""
+class RunProgress:
+    """How far a run is, as ``node`` reads it: the plant's /diagnostics and the recorder's progress.
 
-    def __init__(self, context, sample_period_s: float) -> None:
+    The runner follows its runs through it, and so does a test that starts the nodes by hand.
+    """
+
+    def __init__(self, node) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
         from std_msgs.msg import String
 
         from cnc_ros.contract import reader_qos
 
-        self.node = Node("cnc_run", context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.period_s = sample_period_s
-        self.first_wall: float | None = None
-        self.last_wall = 0.0
-        self.diagnostics: dict[str, str] = {}
-        self.recorded: dict[str, int] = {}
-        self.recorder_publishers: dict[str, int] = {}
+        self.diagnostics: dict[str, str] = {}  #: the plant's status: key -> value
+        self.recorded: dict[str, int] = {}  #: messages the recorder holds, per topic
+        self.recorder_publishers: dict[str, int] = {}  #: publishers the recorder matched, per topic
         # The plant's /diagnostics is latched (transient local): its final status reaches this node
         # even when this reader matched the plant's writer only after the run ended.
-        self.node.create_subscription(
+        node.create_subscription(
             DiagnosticArray, "/diagnostics", self._on_diagnostics, reader_qos("/diagnostics")
         )
-        self.node.create_subscription(
+        node.create_subscription(
             String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress")
         )
 
@@ -429,19 +424,42 @@ class _ProgressWatcher:
         """Ticks the recorder has seen on /clock."""
         return self.recorded.get("/clock", 0)
 
+    def holds(self, expected: dict[str, int]) -> bool:
+        """The recorder has at least the ``expected`` number of messages of every topic."""
+        return all(self.recorded.get(t, 0) >= n for t, n in expected.items())
+
     def _on_progress(self, msg) -> None:
         progress = json.loads(msg.data)
         self.recorded = progress["counts"]
         self.recorder_publishers = progress["publishers"]
-        now = time.monotonic()
-        if self.clock_ticks and self.first_wall is None:
-            self.first_wall = now
-        self.last_wall = now
 
     def _on_diagnostics(self, msg) -> None:
         for status in msg.status:
             if status.name == "plant":
                 self.diagnostics.update({kv.key: kv.value for kv in status.values})
+
+
+class _ProgressWatcher(RunProgress):
+    """The runner's own small rclpy node reading the progress, and the real-time factor it shows."""
+
+    def __init__(self, context, sample_period_s: float) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self.node = Node("cnc_run", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.period_s = sample_period_s
+        self.first_wall: float | None = None
+        self.last_wall = 0.0
+        super().__init__(self.node)
+
+    def _on_progress(self, msg) -> None:
+        super()._on_progress(msg)
+        now = time.monotonic()
+        if self.clock_ticks and self.first_wall is None:
+            self.first_wall = now
+        self.last_wall = now
 
     def rtf(self) -> float:
         if self.first_wall is None or self.last_wall <= self.first_wall:
