@@ -24,7 +24,7 @@ from cnc_core.config import apply_overrides, load_config
 from cnc_interpolator.build import build_interpolator
 from cnc_ros.harness import NodeGraph, NodeProcess
 
-from node_harness import node_graph
+from node_harness import contract_publishers, node_graph
 
 LOOKAHEAD = 10
 TIMEOUT_S = 30.0  # generous: a busy two-core machine
@@ -63,8 +63,7 @@ class Listener:
         )
         g.node.create_subscription(JointState, "/cnc/reference", self.refs.append, latched)
         g.node.create_subscription(String, "/cnc/program_info", self._on_info, latched)
-        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self._clock = g.node.create_publisher(Clock, "/clock", reliable)
+        (self._clock,) = contract_publishers(g, (Clock, "/clock"))  # as the plant offers it
 
     def _on_info(self, msg: String) -> None:
         self.infos.append(json.loads(msg.data))
