@@ -222,7 +222,11 @@ class _Parser:
                     raise self.error(f"malformed number: word '{letter}' has no value", line, column)
                 if not _NUMBER.fullmatch(number):
                     raise self.error(f"malformed number '{number}' in word '{letter}'", line, i + 1)
-                words.append(_Word(letter, float(number), number, column))
+                value = float(number)
+                if not math.isfinite(value):  # float() turns 400 digits into inf without a word
+                    shown = number if len(number) <= 24 else f"{number[:12]}...({len(number)} characters)"
+                    raise self.error(f"number '{shown}' in word '{letter}' is out of range", line, i + 1)
+                words.append(_Word(letter, value, number, column))
                 i = j
             else:
                 raise self.error(f"unexpected character {c!r}", line, i + 1)
@@ -507,6 +511,17 @@ def load_gcode(path: str | PathLike[str], **options) -> GCodeProgram:
 
     The file name (as given) is the source name in error messages.
     """
-    with open(path, encoding="utf-8") as f:
-        text = f.read()
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        before = data[: exc.start].decode("utf-8")
+        line, column = before.count("\n") + 1, len(before) - before.rfind("\n")
+        raise GCodeError(
+            f"not a UTF-8 text file (byte 0x{data[exc.start]:02x} cannot start a character)",
+            line,
+            column,
+            str(path),
+        ) from None
     return parse_gcode(text, source_name=str(path), **options)
