@@ -6,13 +6,17 @@ Exit codes: 0 success, 2 bad input (configuration, arguments), 1 a run that faul
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import signal
 import sys
 from pathlib import Path
 
 from cnc_core.config import ConfigError, MachineConfig, apply_overrides, load_config
 from cnc_interpolator.gcode import GCodeError
+
+from .preflight import InputError, check_run_environment, check_seed
 
 
 def _add_config(p: argparse.ArgumentParser) -> None:
@@ -97,7 +101,11 @@ def _run_sim(args: argparse.Namespace) -> int:
 
     config = _config(args)
     engine = Engine(
-        config, args.path, _strategy_or_default(args, config), seed=args.seed, cutting=args.cutting
+        config,
+        args.path,
+        _strategy_or_default(args, config),
+        seed=check_seed(args.seed),
+        cutting=args.cutting,
     )
     result = engine.run()
     summary = result.summary()
@@ -155,13 +163,13 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_graph(args: argparse.Namespace) -> int:
+    # Before .graph is imported: loading rclpy's librcl exits at once (code 102) on an unknown RMW.
+    check_seed(args.seed)
+    check_run_environment(args.record)
     from .graph import GraphError, GraphRunner
     from .reports import format_run
 
     config = _config(args)
-    if args.record is not None and args.record.exists():
-        print(f"cnc run: {args.record} exists; refusing to overwrite a recording", file=sys.stderr)
-        return 2
     runner = GraphRunner(
         config,
         args.path,
@@ -173,12 +181,27 @@ def _run_graph(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     try:
-        result = runner.run()
+        with _stdout_to_stderr():
+            result = runner.run()
     except GraphError as exc:
         print(f"cnc run: {exc}", file=sys.stderr)
         return 1
     print(json.dumps(result.summary) if args.json else format_run(result.summary))
     return 0
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send what DDS (or any C library) writes to file descriptor 1 to stderr: stdout carries the report."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _add_params(sub: argparse._SubParsersAction) -> None:
@@ -205,7 +228,7 @@ def _run_params(args: argparse.Namespace) -> int:
     config = _config(args)
     plan = plan_program(config, args.path, _strategy_or_default(args, config))
     record = args.record if args.record is not None else f"{Path(args.path).stem}.mcap"
-    run = RunOptions(seed=args.seed, cutting=args.cutting, clock_mode=args.clock, record=record)
+    run = RunOptions(seed=check_seed(args.seed), cutting=args.cutting, clock_mode=args.clock, record=record)
     text = parameter_file_text(config, plan, run)
     if args.output is None:
         sys.stdout.write(text)
@@ -244,6 +267,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except GCodeError as exc:
         print(f"cnc {args.command}: G-code error: {exc}", file=sys.stderr)
+        return 2
+    except InputError as exc:
+        print(f"cnc {args.command}: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"cnc {args.command}: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)

@@ -38,6 +38,7 @@ from cnc_ros.harness import NodeProcess, find_executable, stop_processes
 from .engine import RunSetup
 from .node_parameters import RunOptions, servo_namespace, write_parameter_file
 from .plan import plan_program
+from .preflight import domain_id
 
 #: Node executables: (package, executable).
 EXECUTABLES = {
@@ -56,10 +57,11 @@ class GraphError(RuntimeError):
 
 
 def pick_domain_id() -> int:
-    """ROS_DOMAIN_ID from the environment, else a random one, so that parallel runs do not cross-talk."""
-    value = os.environ.get("ROS_DOMAIN_ID")
-    if value:
-        return int(value)
+    """ROS_DOMAIN_ID from the environment (checked: :func:`cnc_bringup.preflight.domain_id`), else a
+    random one, so that parallel runs do not cross-talk."""
+    value = domain_id()
+    if value is not None:
+        return value
     return random.SystemRandom().randint(110, 200)
 
 
