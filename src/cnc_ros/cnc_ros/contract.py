@@ -176,12 +176,25 @@ def contract_topics(axes: tuple[str, ...] | list[str]) -> dict[str, TopicSpec]:
     return out
 
 
-def reader_qos(name: str, depth: int | None = None) -> QoSProfile:
-    """A reader compatible with the publisher of ``name``: same reliability and durability."""
+#: Topics whose earlier samples every reader needs (the references sent ahead, the program, the status):
+#: read transient local by everyone. Every other topic is read volatile, so that the nodes also hear a
+#: publisher of the user's with ROS's default QoS (a volatile writer does not match a transient-local
+#: reader), except by the readers that ask for ``late_joining``.
+_LATCHED = frozenset({"/cnc/reference", "/cnc/program_info", "/diagnostics"})
+
+
+def reader_qos(name: str, depth: int | None = None, late_joining: bool = False) -> QoSProfile:
+    """A reader of ``name``: reliable, volatile unless the topic is latched or ``late_joining`` is set.
+
+    ``late_joining`` (the recorder, the monitor) reads transient local: a reader that matches after the
+    first ticks still receives them from the contract's publishers, at the price of not matching a
+    volatile publisher.
+    """
     spec = _BY_NAME[name]
+    transient = late_joining or spec.name in _LATCHED
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth if depth is not None else spec.qos.depth,
         reliability=spec.qos.reliability,
-        durability=spec.qos.durability,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
     )

@@ -101,7 +101,9 @@ class MonitorNode(Node):
         ):
             callback = self._make_callback(name, add)
             inputs.append(
-                self.create_subscription(JointState, name, callback, reader_qos(name, depth), raw=True)
+                self.create_subscription(
+                    JointState, name, callback, reader_qos(name, depth, late_joining=True), raw=True
+                )
             )
         report_missing_publishers(self, inputs)
 

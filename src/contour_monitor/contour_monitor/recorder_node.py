@@ -104,7 +104,10 @@ class RecorderNode(Node):
         for name, spec in contract.items():
             if spec.recorded:
                 self._add(
-                    name, spec.type_name, offered_qos_yaml([spec.qos]), reader_qos(spec.name, self._depth)
+                    name,
+                    spec.type_name,
+                    offered_qos_yaml([spec.qos]),
+                    reader_qos(spec.name, self._depth, late_joining=True),
                 )
         report_missing_publishers(self, [ch.subscription for ch in self.channels.values()])
         self.create_timer(run["discovery_period_s"], self._discover_topics)

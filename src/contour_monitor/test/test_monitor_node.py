@@ -44,7 +44,7 @@ def test_radial_offset_gives_contour_error(graph):
     tracking: list[JointState] = []
     stats: list[DiagnosticArray] = []
     outputs = [
-        g.node.create_subscription(msg_type, name, received.append, reader_qos(name))
+        g.node.create_subscription(msg_type, name, received.append, reader_qos(name, late_joining=True))
         for msg_type, name, received in (
             (Vector3Stamped, "/monitor/contour_error", contour),
             (JointState, "/monitor/tracking_error", tracking),
