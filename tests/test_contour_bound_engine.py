@@ -275,13 +275,13 @@ def test_monitor_node_on_a_generated_program(generated_runs, tmp_path):
                 Vector3Stamped,
                 "/monitor/contour_error",
                 lambda m: contour.__setitem__(tick(m), (m.vector.x, m.vector.y)),
-                reader_qos("/monitor/contour_error", depth=n, late_joining=True),
+                reader_qos("/monitor/contour_error", depth=n),
             ),
             g.node.create_subscription(
                 JointState,
                 "/monitor/tracking_error",
                 lambda m: tracking.__setitem__(tick(m), tuple(m.position)),
-                reader_qos("/monitor/tracking_error", depth=n, late_joining=True),
+                reader_qos("/monitor/tracking_error", depth=n),
             ),
         ]
         info = {

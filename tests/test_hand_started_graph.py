@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from cnc_bringup.graph import GraphRunner, RunProgress
+from cnc_bringup.graph import GraphRunner, RunProgress, publishers_before_the_plant
 from cnc_core.config import load_config
 from cnc_ros.harness import NodeGraph, NodeProcess, domain_processes, stop_processes
 
@@ -55,17 +55,28 @@ def _messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
-def _start_as_written(workdir: Path, domain: int) -> list[NodeProcess]:
+def _start_as_written(workdir: Path, domain: int, lines: tuple[str, ...]) -> list[NodeProcess]:
     # The lines are relative to the repository's root; the recorder writes circle.mcap into its working
     # directory. A directory that links the root's .venv and src runs them verbatim without writing there.
-    (workdir / ".venv").symlink_to(REPO / ".venv")
-    (workdir / "src").symlink_to(REPO / "src")
+    for link in (".venv", "src"):
+        if not (workdir / link).exists():
+            (workdir / link).symlink_to(REPO / link)
     procs = []
-    for i, line in enumerate(README_LINES):
+    for line in lines:
         args = shlex.split(line)
-        name = f"{Path(args[0]).name}-{i}"
+        name = f"{Path(args[0]).name}-{README_LINES.index(line)}"
         procs.append(NodeProcess(args, domain, name=name, log_path=workdir / f"{name}.log", cwd=workdir))
     return procs
+
+
+def _wait_until_the_recorder_names_only_the_plant(graph, progress, procs: list[NodeProcess]) -> None:
+    """As the README says: the plant last, once the recorder waits for none but the plant's topics."""
+    topics = publishers_before_the_plant(("x", "y"))
+    deadline = time.monotonic() + RUN_TIMEOUT_S
+    while not all(progress.recorder_publishers.get(t, 0) >= 1 for t in topics):
+        assert time.monotonic() < deadline, f"the recorder did not match {topics}: " + procs[0].tail(30)
+        graph.spin_until(lambda: False, 0.2)
+        _fail_if_one_exited(procs)
 
 
 def _fail_if_one_exited(procs: list[NodeProcess]) -> None:
@@ -81,7 +92,9 @@ def _run_by_hand(tmp_path: Path, domain: int, expected: dict[str, int]) -> Path:
     procs: list[NodeProcess] = []
     try:
         progress = RunProgress(graph.node)
-        procs = _start_as_written(workdir, domain)
+        procs = _start_as_written(workdir, domain, README_LINES[:-1])
+        _wait_until_the_recorder_names_only_the_plant(graph, progress, procs)
+        procs += _start_as_written(workdir, domain, README_LINES[-1:])
         deadline = time.monotonic() + RUN_TIMEOUT_S
         while "wall_s" not in progress.diagnostics:  # the plant's report at the end of its ticks
             assert time.monotonic() < deadline, "the plant did not finish the circle: " + procs[-1].tail(30)

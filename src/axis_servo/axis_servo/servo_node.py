@@ -18,6 +18,7 @@ run time the strategy switches ``controller.disturbance_cancellation``, ``contro
 
 from __future__ import annotations
 
+import faulthandler
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -218,6 +219,7 @@ def run_lockstep(node: ServoNode) -> int:
 
 def main(args: Sequence[str] | None = None) -> int:
     """``servo --ros-args -r __ns:=/axis_x [--params-file P]``: the lockstep fast loop."""
+    faulthandler.enable()  # a crash in rclpy/FastDDS leaves the Python stack in the node's log
     rclpy.init(args=args)
     node = None
     code = 0

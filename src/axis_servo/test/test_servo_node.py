@@ -147,13 +147,13 @@ def test_commands_match_in_process_controller_bit_for_bit(ros):
         JointState,
         "/axis_x/command",
         lambda m: commands.setdefault(_tick(m), m),
-        reader_qos("/axis_{axis}/command", late_joining=True),
+        reader_qos("/axis_{axis}/command"),
     )
     t.node.create_subscription(
         JointState,
         "/axis_x/estimate",
         lambda m: estimates.setdefault(_tick(m), m),
-        reader_qos("/axis_{axis}/estimate", late_joining=True),
+        reader_qos("/axis_{axis}/estimate"),
     )
     # The reference carries y first: the servo must pick its axis by name.
     for k in range(ticks):

@@ -52,6 +52,20 @@ EXECUTABLES = {
 CLEAN_EXITS = (0, -signal.SIGINT, 130)
 
 
+def publishers_before_the_plant(axes: tuple[str, ...] | list[str]) -> list[str]:
+    """The topics whose publishers the recorder must have matched before the plant starts the ticks.
+
+    The per-tick topics are volatile: a publisher the recorder has not matched by tick 0 loses its
+    first messages to the recording (the plant's own topics are covered by its start gate).
+    """
+    return [
+        *(axis_topic(t, a) for a in axes for t in ("/axis_{axis}/command", "/axis_{axis}/estimate")),
+        "/cnc/reference",
+        "/monitor/contour_error",
+        "/monitor/tracking_error",
+    ]
+
+
 class GraphError(RuntimeError):
     """The graph could not run the program (a node faulted, an executable is missing, a timeout)."""
 
@@ -208,13 +222,7 @@ class GraphRunner:
             self._start(f"servo_{a}", "servo", [*ros, "-r", f"__ns:={servo_namespace(a)}"], workdir)
         # The plant, which starts the ticks, comes last: only once the recorder has matched every
         # other publisher, so that the first messages of every topic are recorded.
-        published_before_tick0 = [
-            *(axis_topic(t, a) for a in axes for t in ("/axis_{axis}/command", "/axis_{axis}/estimate")),
-            "/cnc/reference",
-            "/monitor/contour_error",
-            "/monitor/tracking_error",
-        ]
-        self._wait_for_recorder(watcher, published_before_tick0)
+        self._wait_for_recorder(watcher, publishers_before_the_plant(axes))
         self._start("plant", "plant", ros, workdir)
 
     def _check_exits(self) -> dict[str, str]:

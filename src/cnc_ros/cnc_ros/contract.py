@@ -6,12 +6,12 @@ message counts it expects from ``per_tick``.
 
 Every topic is reliable: the lockstep cannot lose a tick. Publishers keep 10 000 samples, so that a
 background reader (monitor, recorder) that falls behind loses nothing while it is less than 10 s behind
-at 1 kHz; those readers keep up to 30 000. Every publisher is transient local, so that a reader that
-matches late (the recorder discovering a servo after tick 0 in a graph started by hand, a
-``ros2 bag record`` started a moment after the run) still receives what it missed, as long as it is
-within those 10 000 samples: without it, the first ticks of a topic were lost whenever discovery
-between two processes finished after the plant's first tick. ``/cnc/reference`` holds twice the
-interpolator's largest lookahead, so that a servo that matches late receives every reference.
+at 1 kHz; those readers keep up to 30 000. ``/cnc/reference`` is transient local, so that a servo that
+matches late still receives every reference published before, and holds twice the interpolator's
+largest lookahead. The per-tick topics are volatile: transient-local writers of 10 000 samples made
+FastDDS crash in the plant's teardown (SIGSEGV destroying a publisher) in 2 of about 10 runs, against
+none in 10 with volatile ones; a reader must therefore be matched before the first tick, which the
+plant's start gate and the runner's start order see to.
 """
 
 from __future__ import annotations
@@ -70,35 +70,35 @@ CONTRACT: tuple[TopicSpec, ...] = (
     TopicSpec(
         "/drive/feedback",
         _JS,
-        _qos(PUBLISHER_DEPTH, transient_local=True),
+        _qos(PUBLISHER_DEPTH),
         True,
         description="encoder position [m], tachometer velocity [rad/s]",
     ),
     TopicSpec(
         "/clock",
         "rosgraph_msgs/msg/Clock",
-        _qos(PUBLISHER_DEPTH, transient_local=True),
+        _qos(PUBLISHER_DEPTH),
         True,
         description="simulated time, one tick per servo period; one more at the end",
     ),
     TopicSpec(
         "/drive/true_state",
         _JS,
-        _qos(PUBLISHER_DEPTH, transient_local=True),
+        _qos(PUBLISHER_DEPTH),
         True,
         description="true position [m], velocity [rad/s], disturbance torque [N·m]",
     ),
     TopicSpec(
         "/axis_{axis}/command",
         _JS,
-        _qos(PUBLISHER_DEPTH, transient_local=True),
+        _qos(PUBLISHER_DEPTH),
         True,
         description="amplifier command [V] after DAC quantisation and saturation",
     ),
     TopicSpec(
         "/axis_{axis}/estimate",
         _JS,
-        _qos(PUBLISHER_DEPTH, transient_local=True),
+        _qos(PUBLISHER_DEPTH),
         True,
         description="Kalman estimate x^ [m], w^ [rad/s], d^ [V]",
     ),
@@ -119,21 +119,21 @@ CONTRACT: tuple[TopicSpec, ...] = (
     TopicSpec(
         "/monitor/contour_error",
         "geometry_msgs/msg/Vector3Stamped",
-        _qos(PUBLISHER_DEPTH, transient_local=True),
+        _qos(PUBLISHER_DEPTH),
         True,
         description="contour error [m]: x from the encoder, y from the true position",
     ),
     TopicSpec(
         "/monitor/tracking_error",
         _JS,
-        _qos(PUBLISHER_DEPTH, transient_local=True),
+        _qos(PUBLISHER_DEPTH),
         True,
         description="reference(k - d) - encoder(k) [m]",
     ),
     TopicSpec(
         "/monitor/statistics",
         "diagnostic_msgs/msg/DiagnosticArray",
-        _qos(PUBLISHER_DEPTH, transient_local=True),
+        _qos(PUBLISHER_DEPTH),
         False,
         description="running max, rms, count per metric; every 100 ticks and at the end",
     ),
@@ -176,25 +176,12 @@ def contract_topics(axes: tuple[str, ...] | list[str]) -> dict[str, TopicSpec]:
     return out
 
 
-#: Topics whose earlier samples every reader needs (the references sent ahead, the program, the status):
-#: read transient local by everyone. Every other topic is read volatile, so that the nodes also hear a
-#: publisher of the user's with ROS's default QoS (a volatile writer does not match a transient-local
-#: reader), except by the readers that ask for ``late_joining``.
-_LATCHED = frozenset({"/cnc/reference", "/cnc/program_info", "/diagnostics"})
-
-
-def reader_qos(name: str, depth: int | None = None, late_joining: bool = False) -> QoSProfile:
-    """A reader of ``name``: reliable, volatile unless the topic is latched or ``late_joining`` is set.
-
-    ``late_joining`` (the recorder, the monitor) reads transient local: a reader that matches after the
-    first ticks still receives them from the contract's publishers, at the price of not matching a
-    volatile publisher.
-    """
+def reader_qos(name: str, depth: int | None = None) -> QoSProfile:
+    """A reader compatible with the publisher of ``name``: same reliability and durability."""
     spec = _BY_NAME[name]
-    transient = late_joining or spec.name in _LATCHED
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth if depth is not None else spec.qos.depth,
         reliability=spec.qos.reliability,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
+        durability=spec.qos.durability,
     )

@@ -13,6 +13,7 @@ what arrives in one period.
 
 from __future__ import annotations
 
+import faulthandler
 import gc
 import sys
 import time
@@ -137,6 +138,7 @@ def run_polled_node(
     int
         The exit code: 0, or 2 after a refusal.
     """
+    faulthandler.enable()  # a crash in rclpy/FastDDS leaves the Python stack in the node's log
     node = None
     try:
         node = make_node()

@@ -101,9 +101,7 @@ class MonitorNode(Node):
         ):
             callback = self._make_callback(name, add)
             inputs.append(
-                self.create_subscription(
-                    JointState, name, callback, reader_qos(name, depth, late_joining=True), raw=True
-                )
+                self.create_subscription(JointState, name, callback, reader_qos(name, depth), raw=True)
             )
         report_missing_publishers(self, inputs)
 

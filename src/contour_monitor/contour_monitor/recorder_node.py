@@ -107,7 +107,7 @@ class RecorderNode(Node):
                     name,
                     spec.type_name,
                     offered_qos_yaml([spec.qos]),
-                    reader_qos(spec.name, self._depth, late_joining=True),
+                    reader_qos(spec.name, self._depth),
                 )
         report_missing_publishers(self, [ch.subscription for ch in self.channels.values()])
         self.create_timer(run["discovery_period_s"], self._discover_topics)

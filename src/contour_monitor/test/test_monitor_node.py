@@ -44,7 +44,7 @@ def test_radial_offset_gives_contour_error(graph):
     tracking: list[JointState] = []
     stats: list[DiagnosticArray] = []
     outputs = [
-        g.node.create_subscription(msg_type, name, received.append, reader_qos(name, late_joining=True))
+        g.node.create_subscription(msg_type, name, received.append, reader_qos(name))
         for msg_type, name, received in (
             (Vector3Stamped, "/monitor/contour_error", contour),
             (JointState, "/monitor/tracking_error", tracking),
@@ -78,6 +78,9 @@ def test_radial_offset_gives_contour_error(graph):
     assert g.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), 60.0)
     # The monitor's publishers must match our readers too, or its first messages go nowhere.
     assert g.spin_until(lambda: all(s.get_publisher_count() >= 1 for s in outputs), 60.0)
+    # Matched at our end is not yet matched at the monitor's: its writers drop what they send to a reader
+    # they have not discovered (volatile). Let discovery settle both ways, as the plant does before tick 0.
+    g.spin_until(lambda: False, 0.5)
 
     R = 35.0
     ref_mm = np.empty((n, 2))

@@ -7,11 +7,11 @@ Contract: docs/node_graph.md, :mod:`cnc_ros.contract`. Tick k: publish ``/drive/
 (:mod:`cnc_core.parameters`), the plant from :func:`drive_plant_sim.build.drive_plant` as the engine
 builds it, the tick and start bookkeeping in :mod:`drive_plant_sim.ticking`. The class runs under any
 rclpy executor (timers start it and watch the peers); :func:`main` runs the lockstep in the fast loop of
-:mod:`cnc_ros.lockstep` instead. Topics are SI (mm·1e-3 -> m); the core works in mm, rad/s, V.
-"""
+:mod:`cnc_ros.lockstep` instead. Topics are SI (mm·1e-3 -> m); the core works in mm, rad/s, V."""
 
 from __future__ import annotations
 
+import faulthandler
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -217,6 +217,7 @@ def run_lockstep(node: PlantNode) -> int:
 
 def main(args: Sequence[str] | None = None) -> int:
     """``plant --ros-args ...``: exit code 0, 2 (bad parameters, one line on stderr) or 3 (fault)."""
+    faulthandler.enable()  # a crash in rclpy/FastDDS leaves the Python stack in the node's log
     rclpy.init(args=args)
     code = 0
     node = None

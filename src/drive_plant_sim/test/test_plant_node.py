@@ -91,13 +91,13 @@ def test_feedback_matches_in_process_plant_bit_for_bit(ros):
     node.create_subscription(JointState, "/drive/feedback", on_feedback, reader_qos("/drive/feedback"))
     node.create_subscription(JointState, "/drive/feedback", lambda m: None, reader_qos("/drive/feedback"))
     node.create_subscription(
-        JointState, "/drive/true_state", true_state.append, reader_qos("/drive/true_state", late_joining=True)
+        JointState, "/drive/true_state", true_state.append, reader_qos("/drive/true_state")
     )
     node.create_subscription(
         Clock,
         "/clock",
         lambda c: clocks.append(c.clock.sec * 10**9 + c.clock.nanosec),
-        reader_qos("/clock", late_joining=True),
+        reader_qos("/clock"),
     )
     node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append, reader_qos("/diagnostics"))
     executor = _executor(node, ctx)
@@ -199,9 +199,7 @@ def test_waits_for_the_true_state_readers_then_settles_before_tick_0(ros):
     ), proc.output()
     assert not feedback_at and "starting at tick 0" not in proc.output()
     subscribed_at = time.monotonic()
-    node.create_subscription(
-        JointState, "/drive/true_state", lambda m: None, reader_qos("/drive/true_state", late_joining=True)
-    )
+    node.create_subscription(JointState, "/drive/true_state", lambda m: None, reader_qos("/drive/true_state"))
     assert spin_until(executor, lambda: bool(feedback_at), START_TIMEOUT_S), proc.output()
     assert feedback_at[0] - subscribed_at >= 0.29  # the 0.3 s settle after the last match, at least
     code, out = proc.stop()
