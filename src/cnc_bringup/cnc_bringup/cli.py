@@ -254,6 +254,10 @@ def _terminate(_signum, _frame):  # SIGTERM ends a run as Ctrl-C does: processes
     raise KeyboardInterrupt
 
 
+#: How each refusal is introduced on its one line (exit code 2).
+_ERROR_KIND = {ConfigError: "configuration error: ", GCodeError: "G-code error: ", InputError: ""}
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
@@ -262,14 +266,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"cnc {args.command}: interrupted", file=sys.stderr)
         return 130
-    except ConfigError as exc:
-        print(f"cnc {args.command}: configuration error: {exc}", file=sys.stderr)
-        return 2
-    except GCodeError as exc:
-        print(f"cnc {args.command}: G-code error: {exc}", file=sys.stderr)
-        return 2
-    except InputError as exc:
-        print(f"cnc {args.command}: {exc}", file=sys.stderr)
+    except (ConfigError, GCodeError, InputError) as exc:
+        print(f"cnc {args.command}: {_ERROR_KIND[type(exc)]}{exc}", file=sys.stderr)
         return 2
     except OSError as exc:
         print(f"cnc {args.command}: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
