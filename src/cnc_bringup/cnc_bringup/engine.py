@@ -23,7 +23,7 @@ from cnc_core.strategy import ControlStrategy
 from cnc_interpolator.build import build_interpolator
 from cnc_interpolator.toolpath import Toolpath
 from contour_monitor.analysis import errors_and_metrics
-from drive_plant_sim.build import drive_plant
+from drive_plant_sim.build import drive_plant, initial_positions_mm
 
 from .plan import PATH_AXES, plan_program
 
@@ -188,7 +188,7 @@ class Engine:
         # The table starts short of the start point, as a previous positioning move would leave it; the
         # plant node gets the same position in metres, and each servo resets to the first reference.
         initial_m = self.plan.initial_positions_m(config.simulation["initial_offset_mm"])
-        self.plant.set_positions_mm({a: x_m * 1e3 for a, x_m in zip(self.axes, initial_m, strict=True)})
+        self.plant.set_positions_mm(initial_positions_mm(self.axes, initial_m))
         for a, start_mm in zip(self.axes, self.plan.start_mm, strict=True):
             self.controllers[a].reset(_through_si(start_mm))
 

@@ -7,12 +7,11 @@ from pathlib import Path
 from cnc_core.config import MachineConfig
 from cnc_interpolator.gcode import load_gcode
 from cnc_interpolator.interpolator import Interpolator, InterpolatorSettings
-from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
+from cnc_interpolator.toolpath import PAPER_PATHS, Toolpath
 
-__all__ = ["PAPER_PATHS", "build_interpolator", "interpolator_settings", "load_path"]
+__all__ = ["build_interpolator", "interpolator_settings", "load_path"]
 
 #: The toolpaths of Section 5 by the name a ``path`` parameter or ``--path`` gives them.
-PAPER_PATHS = {"circle": paper_circle, "diamond": paper_diamond}
 
 
 def interpolator_settings(config: MachineConfig) -> InterpolatorSettings:

@@ -246,3 +246,7 @@ def paper_diamond(
         (Line(bottom, right), Line(right, top), Line(top, left), Line(left, bottom)),
         name="diamond",
     )
+
+
+#: The paths of Section 5 by the names the command line, the parameters and the reports use.
+PAPER_PATHS = {"circle": paper_circle, "diamond": paper_diamond}

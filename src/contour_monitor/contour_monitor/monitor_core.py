@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from cnc_interpolator.gcode import load_gcode
-from cnc_interpolator.toolpath import Toolpath, paper_circle, paper_diamond
+from cnc_interpolator.toolpath import PAPER_PATHS, Toolpath
 from contour_monitor.contour import ContourErrorEstimator
 from contour_monitor.metrics import max_rms_um
 from contour_monitor.statistics import RunningStatistics
@@ -29,13 +29,12 @@ __all__ = ["PATH_AXES", "MonitorCore", "TickErrors", "load_toolpath"]
 
 #: The axes of the toolpath's plane, the ones the contour and tracking errors are of.
 PATH_AXES = ("x", "y")
-_BUILTIN = {"circle": paper_circle, "diamond": paper_diamond}
 
 
 def load_toolpath(path: str) -> Toolpath:
     """The toolpath geometry of ``circle``, ``diamond`` or a G-code file (mm)."""
-    if path in _BUILTIN:
-        return _BUILTIN[path]()
+    if path in PAPER_PATHS:
+        return PAPER_PATHS[path]()
     return load_gcode(Path(path)).toolpath
 
 
