@@ -73,7 +73,7 @@ def _wait_until_the_recorder_names_only_the_plant(graph, progress, procs: list[N
     """As the README says: the plant last, once the recorder waits for none but the plant's topics."""
     topics = publishers_before_the_plant(("x", "y"))
     deadline = time.monotonic() + RUN_TIMEOUT_S
-    while not all(progress.recorder_publishers.get(t, 0) >= 1 for t in topics):
+    while progress.unmatched(topics):
         assert time.monotonic() < deadline, f"the recorder did not match {topics}: " + procs[0].tail(30)
         graph.spin_until(lambda: False, 0.2)
         _fail_if_one_exited(procs)

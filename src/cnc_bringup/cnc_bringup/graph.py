@@ -248,12 +248,12 @@ class GraphRunner:
 
     def _wait_for_recorder(self, watcher: _ProgressWatcher, topics: list[str]) -> None:
         deadline = time.monotonic() + self.START_TIMEOUT_S
-        while not all(watcher.recorder_publishers.get(t, 0) >= 1 for t in topics):
+        while watcher.unmatched(topics):
             watcher.spin_once(0.05)
             self._raise_if_a_node_exited()
             if time.monotonic() > deadline:
-                unmatched = [t for t in topics if watcher.recorder_publishers.get(t, 0) < 1]
-                raise GraphError(f"the recorder matched no publisher of {', '.join(unmatched)}")
+                missing = ", ".join(watcher.unmatched(topics))
+                raise GraphError(f"the recorder matched no publisher of {missing}")
 
     def _follow(self, watcher: _ProgressWatcher) -> float:
         """Wait until the plant has run every tick and the recorder holds every message; returns the
@@ -437,6 +437,10 @@ class RunProgress:
     def holds(self, expected: dict[str, int]) -> bool:
         """The recorder has at least the ``expected`` number of messages of every topic."""
         return all(self.recorded.get(t, 0) >= n for t, n in expected.items())
+
+    def unmatched(self, topics: list[str]) -> list[str]:
+        """The ``topics`` of which the recorder has matched no publisher yet."""
+        return [t for t in topics if self.recorder_publishers.get(t, 0) < 1]
 
     def _on_progress(self, msg) -> None:
         progress = json.loads(msg.data)
