@@ -206,7 +206,7 @@ def test_cnc_run_json_and_no_process_left(tmp_path):
     # what this test measured of the whole command, by at most the 0.2 s the progress lags each.
     assert summary["startup_s"] > 0 and summary["shutdown_s"] > 0
     assert summary["startup_s"] + summary["wall_s"] + summary["shutdown_s"] < elapsed_s + 0.4
-    assert summary["forced_shutdown"] == {}
+    assert summary["forced_shutdown"] == {}, err
     assert "tick_period" not in summary  # a lockstep run has no wall-clock periods
     assert (tmp_path / "d.mcap").is_file()
     assert wait_gone(domain) == []

@@ -111,7 +111,9 @@ def _run_by_hand(tmp_path: Path, domain: int, expected: dict[str, int]) -> Path:
         stop_processes([procs[1:], procs[:1]], grace_s=10.0)
         graph.close()
     for p in procs:
-        assert p.ended_by == "SIGINT" and p.returncode in (0, -2, 130), f"{p.name}:\n{p.tail(30)}"
+        assert p.ended_by == "SIGINT" and p.returncode in (0, -2, 130), (
+            f"{p.name}:\n{p.tail(30)}\n{p.stack_report()}"
+        )
     return workdir / RECORDING
 
 

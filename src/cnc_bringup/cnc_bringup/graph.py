@@ -335,8 +335,13 @@ class GraphRunner:
         if failed:
             p = failed[0]
             raise GraphError(f"{p.name} exited with {p.returncode}:\n{p.tail()}")
-        for name, sig in forced.items():
-            print(f"cnc run: {name} did not exit on SIGINT after the run; ended with {sig}", file=sys.stderr)
+        for p in self.processes:
+            if p.name in forced:
+                print(
+                    f"cnc run: {p.name} did not exit on SIGINT after the run; ended with {p.ended_by}",
+                    file=sys.stderr,
+                )
+                print(p.stack_report(), file=sys.stderr)
         return forced
 
     def _raise_if_a_node_exited(self) -> None:

@@ -5,7 +5,10 @@ The graph runner (``cnc run``) and every node test start their node processes th
 or a pipe, the environment's ``ROS_DOMAIN_ID`` set and DDS discovery on localhost. :func:`stop_processes`
 ends them: SIGINT to each group of processes in turn (a node shuts down cleanly, the recorder last so
 that it drains what the others sent), then SIGTERM and finally SIGKILL to whatever still runs after its
-grace period; each process says which signal ended it (:attr:`NodeProcess.ended_by`).
+grace period; each process says which signal ended it (:attr:`NodeProcess.ended_by`). A process about
+to be killed first has its threads' stacks, Python and native, written into its log by ``py-spy dump``
+(when py-spy is installed and may trace it): a node deaf to SIGINT and SIGTERM is blocked in native
+code, and that dump is the evidence of where.
 
 For topic-level tests: :func:`node_processes` (a private rclpy context per started node) and
 :class:`NodeGraph` (one driver node, node processes beside it), both stopping every process they
@@ -49,6 +52,7 @@ BIN = Path(sys.executable).parent
 #: Seconds a process gets after SIGTERM, and after SIGKILL, before the next step.
 TERM_GRACE_S = 3.0
 KILL_GRACE_S = 10.0
+_DUMP_HEADING = "--- ignored SIGINT and SIGTERM; the stacks of its threads"
 
 
 def find_executable(executable: str, package: str | None = None) -> str:
@@ -187,6 +191,34 @@ class NodeProcess:
             self._out.close()
         return self._output
 
+    def dump_stacks(self, timeout_s: float = 15.0) -> bool:
+        """Append the stacks of its threads (``py-spy dump --native``) to its output; False when py-spy
+        is missing or could not trace it (no ptrace permission, already gone)."""
+        py_spy = shutil.which("py-spy", path=str(BIN)) or shutil.which("py-spy")
+        if py_spy is None or self.p.poll() is not None:
+            return False
+        try:
+            dump = subprocess.run(
+                [py_spy, "dump", "--native", "--pid", str(self.p.pid)],
+                capture_output=True,
+                timeout=timeout_s,
+                check=False,
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            return False
+        text = f"\n{_DUMP_HEADING} ({self.name}, py-spy dump --native):\n"
+        # Appended through a descriptor of its own: the process's writes keep their own offset.
+        with open(self._out.fileno(), "ab", closefd=False) as log:
+            log.write(text.encode() + dump.stdout + dump.stderr)
+        return dump.returncode == 0
+
+    def stack_report(self) -> str:
+        """Its output from the first stack report on (faulthandler's report of a slow teardown,
+        :func:`cnc_ros.process.report_a_slow_teardown`, or the dump taken before SIGKILL); '' if none."""
+        text = self.output()
+        starts = [i for i in (text.find("Timeout ("), text.find(_DUMP_HEADING)) if i >= 0]
+        return text[min(starts) :] if starts else ""
+
     def tail(self, lines: int = 15) -> str:
         """The last ``lines`` lines of its output."""
         return "\n".join(self.output().splitlines()[-lines:])
@@ -217,6 +249,9 @@ def stop_processes(
         left = [p for group in groups for p in group if p.poll() is None]
         if not left:
             break
+        if sig == signal.SIGKILL:
+            for p in left:
+                p.dump_stacks()
         _signal_and_wait(left, sig, grace)
 
 

@@ -27,13 +27,22 @@ from collections.abc import Sequence
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ["DEFAULT_DISCOVERY_RANGE", "PARENT_PID_VARIABLE", "die_with_parent", "init_node_process"]
+__all__ = [
+    "DEFAULT_DISCOVERY_RANGE",
+    "PARENT_PID_VARIABLE",
+    "TEARDOWN_REPORT_S",
+    "die_with_parent",
+    "init_node_process",
+    "report_a_slow_teardown",
+]
 
 #: The discovery range of a node whose environment does not choose one.
 DEFAULT_DISCOVERY_RANGE = "LOCALHOST"
 #: The environment variable the harness puts its own pid in: the node ends when that process dies.
 PARENT_PID_VARIABLE = "CNC_PARENT_PID"
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+#: Seconds a node's rclpy/DDS teardown may take before it writes its threads' stacks to its log.
+TEARDOWN_REPORT_S = 3.0
 
 
 def die_with_parent() -> bool:
@@ -72,3 +81,15 @@ def init_node_process(
     # rcl reads the variable when it initialises, from the process environment that putenv changes.
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY_RANGE)
     rclpy.init(args=args, signal_handler_options=signal_handler_options)
+
+
+def report_a_slow_teardown(seconds: float = TEARDOWN_REPORT_S) -> None:
+    """Arm a report for the teardown that follows (``destroy_node``, ``rclpy.shutdown``, the exit).
+
+    Should the process still be alive ``seconds`` later, faulthandler writes the Python stack of every
+    thread to stderr. It does so from a C thread of its own, without the GIL, so the report comes also
+    when the main thread is blocked in DDS's native teardown: the state in which a node ignores SIGINT
+    (Python's handler runs only between bytecodes of the main thread) and SIGTERM (rclpy's handler only
+    wakes wait sets). Nothing is written when the process exits in time.
+    """
+    faulthandler.dump_traceback_later(seconds, exit=False)

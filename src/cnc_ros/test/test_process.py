@@ -120,3 +120,55 @@ def test_a_node_whose_starter_is_already_gone_does_not_start():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=30)
     assert out.returncode == 1 and "started" not in out.stdout
     assert "parent process 1 is gone" in out.stderr
+
+
+# A process that ignores SIGINT and SIGTERM while sleeping in native code, as a node blocked in DDS's
+# teardown does; it says when its handlers are in place.
+_DEAF = (
+    "import signal, time\n"
+    "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+    "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+    "print('deaf', flush=True)\n"
+    "def blocked_in_teardown():\n"
+    "    time.sleep(120)\n"
+    "blocked_in_teardown()\n"
+)
+
+
+def _started(proc, text: str, timeout_s: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while text not in proc.output():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.output()
+        time.sleep(0.05)
+
+
+def test_a_process_deaf_to_sigint_and_sigterm_has_its_stacks_in_its_log_before_it_is_killed():
+    from cnc_ros.harness import NodeProcess, stop_processes
+
+    proc = NodeProcess([sys.executable, "-c", _DEAF], DOMAIN_ID, name="deaf")
+    _started(proc, "deaf")
+    stop_processes([[proc]], grace_s=0.3, term_grace_s=0.3)
+    assert proc.ended_by == "SIGKILL" and proc.returncode == -signal.SIGKILL
+    report = proc.stack_report()
+    assert "ignored SIGINT and SIGTERM" in report and "(deaf, py-spy dump --native)" in report
+    # The dump names where the main thread is blocked (py-spy may trace processes of its own user here).
+    assert "blocked_in_teardown" in report, report
+
+
+def test_a_teardown_that_outlasts_its_bound_writes_the_stacks_of_its_threads():
+    from cnc_ros.harness import NodeProcess
+
+    script = (
+        "import time\n"
+        "from cnc_ros.process import report_a_slow_teardown\n"
+        "report_a_slow_teardown(0.5)\n"
+        "def destroy_node():\n"
+        "    time.sleep(1.5)\n"
+        "destroy_node()\n"
+        "report_a_slow_teardown(0.5)\n"  # re-armed, then the process exits before it: no second report
+    )
+    proc = NodeProcess([sys.executable, "-c", script], DOMAIN_ID, name="slow")
+    assert proc.wait(timeout=30) == 0
+    report = proc.stack_report()
+    assert report.startswith("Timeout (0:00:00.500000)!") and "in destroy_node" in report, proc.output()
+    assert report.count("Timeout (") == 1

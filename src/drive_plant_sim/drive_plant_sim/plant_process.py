@@ -18,7 +18,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from cnc_ros.diagnostics import DiagnosticStatus
 from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet
-from cnc_ros.process import init_node_process
+from cnc_ros.process import init_node_process, report_a_slow_teardown
 from drive_plant_sim.plant_node import EXIT_FAULT, PlantNode
 
 __all__ = ["main", "run_lockstep", "start_lifecycle"]
@@ -94,6 +94,7 @@ def main(args: Sequence[str] | None = None) -> int:
         if node is not None:
             if node.clock_mode == "wall" and node.book.started and not node.book.finished:
                 node.report_wall(time.perf_counter() - node._run_started)
+            report_a_slow_teardown()
             node.destroy_node()
         rclpy.try_shutdown()
     return code
