@@ -23,13 +23,11 @@ what the recording lost is measured against what was published, not against what
 
 from __future__ import annotations
 
-import json
 import os
 import random
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -38,93 +36,12 @@ import pytest
 
 from cnc_ros.harness import domain_processes
 
+from node_harness import Witness
+
 pytestmark = pytest.mark.slow
 
 #: 100 ms of run at the shipped 1 kHz sample rate: what a SIGKILL of the recorder may cost.
 MAX_LOSS_TICKS = 100
-
-
-class Witness:
-    """This test's own node on the graph's domain, counting what the plant publishes on /clock and
-    /drive/feedback (reliable readers, as the recorder's), in a thread of its own."""
-
-    def __init__(self, domain_id: int) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import String
-
-        from cnc_ros.contract import BACKGROUND_READER_DEPTH, reader_qos
-        from cnc_ros.wire import decode_stamp
-
-        self.latest_tick = -1
-        self.counts = {"/clock": 0, "/drive/feedback": 0}
-        self.recorder_counts: dict[str, int] = {}  #: what the recorder says it holds
-        self.kill_when: tuple[int, int] | None = None  #: (recorder pid, feedback count) to kill it at
-        self.at_kill: tuple[dict[str, int], int] | None = None  #: recorder's counts, plant's tick then
-        self._decode = decode_stamp
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node("survival_witness", context=self.context)
-        for msg_type, name in ((Clock, "/clock"), (JointState, "/drive/feedback")):
-            self.node.create_subscription(
-                msg_type,
-                name,
-                lambda data, name=name: self._on(name, data),
-                reader_qos(name, BACKGROUND_READER_DEPTH),
-                raw=True,
-            )
-        self.node.create_subscription(
-            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress")
-        )
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = False
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _on(self, name: str, data: bytes) -> None:
-        self.counts[name] += 1
-        if name == "/clock":
-            sec, nanosec = self._decode(data)
-            self.latest_tick = max(self.latest_tick, round((sec * 1_000_000_000 + nanosec) / 1_000_000))
-
-    def _on_progress(self, msg) -> None:
-        self.recorder_counts = json.loads(msg.data)["counts"]
-        armed = self.kill_when
-        if armed is not None and self.recorder_counts.get("/drive/feedback", 0) >= armed[1]:
-            os.kill(armed[0], signal.SIGKILL)
-            self.kill_when = None
-            self.at_kill = (dict(self.recorder_counts), self.latest_tick)
-
-    def kill_recorder_when_it_holds(self, pid: int, feedback: int, timeout_s: float = 240.0) -> None:
-        """SIGKILL ``pid`` on the first progress report of at least ``feedback`` /drive/feedback messages."""
-        self.kill_when = (pid, feedback)
-        deadline = time.monotonic() + timeout_s
-        while self.at_kill is None:
-            assert time.monotonic() < deadline, f"the recorder never held {feedback} ticks"
-            time.sleep(0.01)
-
-    def wait_plant_published(self, feedback: int, timeout_s: float = 240.0) -> None:
-        """Wait until this witness has received ``feedback`` /drive/feedback messages of the plant."""
-        deadline = time.monotonic() + timeout_s
-        while self.counts["/drive/feedback"] < feedback:
-            assert time.monotonic() < deadline, f"the plant never published {feedback} ticks"
-            time.sleep(0.005)
-
-    def _spin(self) -> None:
-        while not self._stop:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def close(self) -> None:
-        import rclpy
-
-        self._stop = True
-        self.thread.join(timeout=5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 def _cnc_run(domain_id: int, record: Path, scratch: Path) -> subprocess.Popen:

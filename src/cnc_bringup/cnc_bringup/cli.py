@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import gc
 import importlib
 import json
 import os
@@ -436,6 +437,12 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"cnc {args.command}: {exc.strerror or exc}: {exc.filename or ''}", file=sys.stderr)
         return 2
+    finally:
+        # The command is done. The interpreter's collection at exit would scan every object that numpy,
+        # scipy, python-control and rclpy left, for none of which a finalizer matters: py-spy saw a
+        # `cnc run` whose node had died spend its last 0.5-1.5 s in gc_collect_main on a loaded host.
+        # Frozen objects are left out of that collection.
+        gc.freeze()
 
 
 if __name__ == "__main__":

@@ -186,7 +186,7 @@ class GraphRunner:
         try:
             run = self._run(workdir)
         except GraphError as exc:
-            raise GraphError(f"{exc}\n(node logs kept in {workdir})") from exc
+            raise GraphError(f"{exc}\n{self._what_was_recorded()}(node logs kept in {workdir})") from exc
         except KeyboardInterrupt:  # Ctrl-C: stopped on purpose, nothing to look into
             shutil.rmtree(workdir, ignore_errors=True)
             raise
@@ -195,6 +195,14 @@ class GraphRunner:
             raise
         shutil.rmtree(workdir, ignore_errors=True)
         return run
+
+    def _what_was_recorded(self) -> str:
+        """After a failed run: a line on the ``--record`` file (kept up to the fault, or never opened)."""
+        if self.record is None:
+            return ""
+        if not self.record.exists():
+            return f"no recording: the run ended before the recorder opened {self.record}\n"
+        return f"recording up to the fault kept in {self.record}\n"
 
     def _run(self, workdir: Path) -> GraphRun:
         self._moments = {"launch": time.monotonic()}  #: monotonic seconds of the run's stages

@@ -1,0 +1,133 @@
+"""Each node SIGKILLed during start-up and mid-run: `cnc run` names it and stops within 2 s (issue #9).
+
+One `cnc run` of the circle per case, recorded, on a ROS domain of its own node (213-217). The node is
+found among the run's processes by its command line and killed
+
+- during start-up: 0.5 s after its process appears, while it is still importing or building (for the
+  plant: before its first tick);
+- mid-run: once this test's own witness (``node_harness.Witness``) has received the plant's ``/clock``
+  of tick 800 of the circle's 3 200.
+
+Measured and asserted: `cnc run` exits with 1 at most 2 s after the SIGKILL, its error line names the
+node (`<node> exited early with -9`), no process is left on the domain, and the recording reads back
+(`contour_monitor.analysis.read_recording`) with the plant's ticks from 0 on without a hole; killed
+during start-up before the recorder opened its file, `cnc run` says that no recording was written. Killed
+mid-run, a node other than the recorder leaves a complete MCAP that holds every tick the witness had
+seen by the kill: the runner stops the recorder cleanly, after it drained. The recorder killed mid-run
+leaves a file without a footer that reads as cut short (how much it may lose: test_recording_survives).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cnc_ros.harness import domain_processes
+from contour_monitor.analysis import read_recording
+
+from node_harness import Witness
+
+pytestmark = pytest.mark.slow
+
+#: How the runner names each node, and how its process is told from the others on the command line.
+NODES = {
+    "servo_x": ("/servo ", "__ns:=/axis_x"),
+    "plant": ("/plant ", ""),
+    "interpolator": ("/interpolator ", ""),
+    "monitor": ("/monitor ", ""),
+    "recorder": ("/recorder ", ""),
+}
+DOMAINS = {name: 213 + i for i, name in enumerate(NODES)}
+STARTUP_DELAY_S = 0.5
+MID_RUN_TICK = 800
+#: Issue #9: `cnc run` exits non-zero within 2 s of any node's death.
+DETECTION_BOUND_S = 2.0
+
+
+def _node_pid(domain: int, name: str) -> int | None:
+    executable, marker = NODES[name]
+    for pid in domain_processes(domain):
+        try:
+            command = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if executable in command and marker in command:
+            return pid
+    return None
+
+
+def _wait_gone(domain: int, timeout_s: float = 20.0) -> list[int]:
+    deadline = time.monotonic() + timeout_s
+    while (left := domain_processes(domain)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return left
+
+
+def _run(domain: int, record: Path) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    args = ["run", "--no-progress", "--path", "circle", "--record", str(record)]
+    return subprocess.Popen(
+        [sys.executable, "-m", "cnc_bringup.cli", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+@pytest.mark.parametrize("moment", ["start-up", "mid-run"])
+@pytest.mark.parametrize("name", list(NODES))
+def test_a_node_killed_is_named_within_2_s_and_nothing_recorded_is_lost(tmp_path, name, moment):
+    domain = DOMAINS[name]
+    record = tmp_path / "run.mcap"
+    witness = Witness(domain) if moment == "mid-run" else None
+    proc = _run(domain, record)
+    try:
+        deadline = time.monotonic() + 120.0
+        while (pid := _node_pid(domain, name)) is None:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1]
+            time.sleep(0.02)
+        if witness is None:
+            time.sleep(STARTUP_DELAY_S)
+        else:
+            while witness.latest_tick < MID_RUN_TICK:
+                assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1]
+                time.sleep(0.002)
+        seen_tick = witness.latest_tick if witness is not None else -1
+        os.kill(pid, signal.SIGKILL)
+        killed_at = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+        detection_s = time.monotonic() - killed_at
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        if witness is not None:
+            witness.close()
+    print(f"{name} killed {moment} (witness at tick {seen_tick}): cnc run exited {detection_s:.2f} s later")
+    assert proc.returncode == 1, err
+    assert f"{name} exited early with -9" in err, err
+    assert detection_s <= DETECTION_BOUND_S, err
+    assert _wait_gone(domain) == [], "a process of the run is still running"
+    if moment == "start-up" and not record.exists():  # the recorder had not yet opened it
+        assert f"no recording: the run ended before the recorder opened {record}" in err, err
+        return
+    assert f"recording up to the fault kept in {record}" in err, err
+    recording = read_recording(record)
+    n = len(recording.clock_ticks)
+    np.testing.assert_array_equal(recording.clock_ticks, np.arange(n))  # ticks 0 .. n-1, no hole
+    if moment == "start-up":
+        assert n < 3200, "the run went on after the kill"
+    elif name == "recorder":
+        assert not recording.complete and any("cut short" in p for p in recording.problems)
+        assert n > 0
+    else:
+        assert recording.complete, recording.problems
+        assert n - 1 >= seen_tick, f"recorded ticks 0..{n - 1}, the witness had seen {seen_tick}"
