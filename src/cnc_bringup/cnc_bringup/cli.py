@@ -441,8 +441,10 @@ def main(argv: list[str] | None = None) -> int:
         # The command is done. The interpreter's collection at exit would scan every object that numpy,
         # scipy, python-control and rclpy left, for none of which a finalizer matters: py-spy saw a
         # `cnc run` whose node had died spend its last 0.5-1.5 s in gc_collect_main on a loaded host.
-        # Frozen objects are left out of that collection.
-        gc.freeze()
+        # Frozen objects are left out of that collection. Only as the program (argv from the command
+        # line): a caller of main() in its own process keeps its collector.
+        if argv is None:
+            gc.freeze()
 
 
 if __name__ == "__main__":
