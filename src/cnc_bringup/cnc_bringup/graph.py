@@ -14,7 +14,7 @@ cnc.launch.py` does in a full ROS install, with the processes' lifetimes under i
 
 from __future__ import annotations
 
-import json
+import contextlib
 import os
 import random
 import shutil
@@ -32,7 +32,7 @@ from axis_servo.following_error import first_trip
 from cnc_core.config import MachineConfig
 from cnc_core.parameters import RUN_PARAMETERS
 from cnc_interpolator.lookahead import last_tick_allowed
-from cnc_ros.contract import axis_topic, contract_topics
+from cnc_ros.contract import axis_topic, contract_topics, decode_recorder_progress
 from cnc_ros.harness import NodeProcess, find_executable, stop_processes
 
 from .engine import prepare_run
@@ -598,9 +598,9 @@ class RunProgress:
         return [t for t in topics if self.recorder_publishers.get(t, 0) < 1]
 
     def _on_progress(self, msg) -> None:
-        progress = json.loads(msg.data)
-        self.recorded = progress["counts"]
-        self.recorder_publishers = progress["publishers"]
+        with contextlib.suppress(ValueError):  # not the recorder's: the last good report stands
+            progress = decode_recorder_progress(msg.data)
+            self.recorded, self.recorder_publishers = progress.counts, progress.publishers
 
     def _on_diagnostics(self, msg) -> None:
         self.diagnostics_received += 1

@@ -16,6 +16,8 @@ plant's start gate and the runner's start order see to.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -24,9 +26,12 @@ __all__ = [
     "BACKGROUND_READER_DEPTH",
     "CONTRACT",
     "MAX_LOOKAHEAD_TICKS",
+    "RecorderProgress",
     "TopicSpec",
     "axis_topic",
     "contract_topics",
+    "decode_recorder_progress",
+    "encode_recorder_progress",
     "matching_reader_qos",
     "reader_qos",
     "topic",
@@ -201,3 +206,39 @@ def matching_reader_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
         if all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
         else DurabilityPolicy.VOLATILE,
     )
+
+
+@dataclass(frozen=True)
+class RecorderProgress:
+    """What a ``/recorder/progress`` message says (std_msgs/String, JSON, every 0.2 s)."""
+
+    counts: dict[str, int]  #: messages the recorder holds, by topic
+    publishers: dict[str, int]  #: publishers its subscription has matched, by topic
+
+
+def encode_recorder_progress(counts: Mapping[str, int], publishers: Mapping[str, int]) -> str:
+    """The text of a ``/recorder/progress`` message (the recorder's side)."""
+    return json.dumps({"counts": dict(counts), "publishers": dict(publishers)})
+
+
+def decode_recorder_progress(text: str) -> RecorderProgress:
+    """A ``/recorder/progress`` message's text read back (the plant's and the runner's side).
+
+    Raises
+    ------
+    ValueError
+        Not JSON, or not ``counts`` and ``publishers`` each mapping topic names to counts >= 0.
+    """
+    try:
+        progress = json.loads(text)
+    except ValueError as exc:
+        raise ValueError(f"not the recorder's progress: not JSON ({exc})") from None
+    maps = []
+    for key in ("counts", "publishers"):
+        value = progress.get(key) if isinstance(progress, dict) else None
+        if not isinstance(value, dict) or not all(
+            isinstance(t, str) and type(n) is int and n >= 0 for t, n in value.items()
+        ):
+            raise ValueError(f"not the recorder's progress: {key!r} is not a map of topic names to counts")
+        maps.append(value)
+    return RecorderProgress(*maps)

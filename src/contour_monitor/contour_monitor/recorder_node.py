@@ -30,7 +30,6 @@ for a bag directory), and prints its message counts. It names a contract topic w
 
 from __future__ import annotations
 
-import json
 import signal
 import sys
 import time
@@ -44,7 +43,7 @@ from std_msgs.msg import String
 
 from cnc_core.timebase import period_ns
 from cnc_ros.canonical import CdrCanonicalizer, message_class, stamp_ns, starts_with_stamp
-from cnc_ros.contract import contract_topics, matching_reader_qos, reader_qos, topic
+from cnc_ros.contract import contract_topics, encode_recorder_progress, matching_reader_qos, reader_qos, topic
 from cnc_ros.parameters import ParameterError, declare_node_parameters
 from cnc_ros.peers import report_missing_publishers
 from cnc_ros.polled_spin import run_polled_node, take_all
@@ -185,7 +184,7 @@ class RecorderNode(Node):
         publishers = {
             t: ch.subscription.get_publisher_count() for t, ch in self.channels.items() if ch is not None
         }
-        self._progress.publish(String(data=json.dumps({"counts": self.counts(), "publishers": publishers})))
+        self._progress.publish(String(data=encode_recorder_progress(self.counts(), publishers)))
 
     # -- shutdown -------------------------------------------------------------------------------------
     def drain(self, quiet_s: float = 0.1) -> int:

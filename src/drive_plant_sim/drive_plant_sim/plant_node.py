@@ -22,7 +22,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from cnc_core.timebase import period_ns, tick_to_stamp
-from cnc_ros.contract import axis_topic, contract_topics, reader_qos, topic
+from cnc_ros.contract import axis_topic, contract_topics, decode_recorder_progress, reader_qos, topic
 from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_array
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.parameters import declare_node_parameters
@@ -200,8 +200,12 @@ class PlantNode(LifecycleNode):
             self._advance()
 
     def _on_recorder_progress(self, msg: String) -> None:
-        if problem := self.recorder.on_progress_json(msg.data):
-            self.rejected.reject("/recorder/progress", "malformed", problem)
+        try:
+            progress = decode_recorder_progress(msg.data)
+        except ValueError as exc:
+            self.rejected.reject("/recorder/progress", "malformed", str(exc))
+            return
+        self.recorder.on_progress(progress.counts, progress.publishers)
 
     def publish_held_tick(self) -> None:
         """Publish the tick held back for the recorder (by :mod:`drive_plant_sim.plant_process`)."""

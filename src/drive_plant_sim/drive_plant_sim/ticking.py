@@ -11,7 +11,6 @@ command at each wall-timer tick and keeps the tick-period and deadline statistic
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -296,16 +295,6 @@ class RecorderBackpressure:
         recorded = min(held) if held else None
         if recorded != self.recorded:
             self.recorded, self._changed_s = recorded, self._clock()
-
-    def on_progress_json(self, text: str) -> str | None:
-        """A ``/recorder/progress`` message's text (JSON: ``counts`` and ``publishers`` by topic); why
-        it is unreadable, or None."""
-        try:
-            progress = json.loads(text)
-            self.on_progress(progress["counts"], progress["publishers"])
-        except (ValueError, KeyError, TypeError, AttributeError) as exc:
-            return f"not the recorder's progress ({type(exc).__name__}: {exc})"
-        return None
 
     def holds_back(self, tick: int) -> bool:
         """Tick ``tick`` must wait: the recorder is more than ``max_lag_ticks`` behind it."""

@@ -16,7 +16,6 @@ ROS_DOMAIN_ID (40-49).
 from __future__ import annotations
 
 import dataclasses
-import json
 import re
 import time
 
@@ -28,7 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from cnc_ros.contract import reader_qos, topic
+from cnc_ros.contract import encode_recorder_progress, reader_qos, topic
 from cnc_ros.harness import find_executable, node_processes, spin_until
 from drive_plant_sim.drive import DrivePlant
 
@@ -63,6 +62,21 @@ def _executor(node, ctx) -> SingleThreadedExecutor:
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     return executor
+
+
+def _call(executor, client, request, repeatable: bool = False):
+    """The service's answer to ``request``, spinning ``executor`` meanwhile; fails naming the service.
+
+    A service that has not yet matched this client's response reader drops its answer (FastDDS: "failed
+    to send response"). A ``repeatable`` request, one that changes nothing when asked twice, is then
+    asked again, up to five times; any other is asked once, with the whole start-up timeout to answer.
+    """
+    assert client.wait_for_service(timeout_sec=START_TIMEOUT_S), client.srv_name
+    for _ in range(5 if repeatable else 1):
+        future = client.call_async(request)
+        if spin_until(executor, future.done, 5.0 if repeatable else START_TIMEOUT_S):
+            return future.result()
+    raise AssertionError(f"no answer from {client.srv_name}")
 
 
 def test_feedback_matches_in_process_plant_bit_for_bit(ros):
@@ -276,9 +290,7 @@ def test_estop_latches_reset_needs_no_fault_start_enables_again(ros):
     }
 
     def call(name: str) -> Trigger.Response:
-        future = clients[name].call_async(Trigger.Request())
-        assert spin_until(executor, future.done, START_TIMEOUT_S), f"no answer from /plant/{name}"
-        return future.result()
+        return _call(executor, clients[name], Trigger.Request())  # each changes the latch: asked once
 
     assert spin_until(executor, lambda: len(speeds) > 100, START_TIMEOUT_S), proc.stop()[1]
     assert call("estop").success
@@ -348,9 +360,7 @@ def test_a_lagging_recorder_holds_the_tick_and_a_silent_one_is_given_up_with_a_w
 
     def publish_progress() -> None:
         counts = {"/drive/feedback": recorded[0]}
-        progress_pub.publish(
-            String(data=json.dumps({"counts": counts, "publishers": {"/drive/feedback": 1}}))
-        )
+        progress_pub.publish(String(data=encode_recorder_progress(counts, {"/drive/feedback": 1})))
 
     node.create_subscription(JointState, "/drive/feedback", on_feedback, reader_qos("/drive/feedback"))
     node.create_subscription(JointState, "/drive/feedback", lambda m: None, reader_qos("/drive/feedback"))
@@ -419,14 +429,7 @@ def test_lifecycle_configure_activate_deactivate_with_the_standard_services(ros)
     )
 
     def call(client, request):
-        """Answered; asked again when an answer is lost (a service that has not yet matched this client's
-        response reader drops it): only for requests that change nothing when repeated."""
-        assert client.wait_for_service(timeout_sec=START_TIMEOUT_S), client.srv_name
-        for _ in range(5):
-            future = client.call_async(request)
-            if spin_until(executor, future.done, 5.0):
-                return future.result()
-        raise AssertionError(f"no answer from {client.srv_name}")
+        return _call(executor, client, request, repeatable=True)  # get_state, and start while inactive
 
     def state() -> int:
         return call(get_state, GetState.Request()).current_state.id
