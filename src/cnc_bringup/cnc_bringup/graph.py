@@ -65,6 +65,10 @@ def publishers_before_the_plant(axes: tuple[str, ...] | list[str]) -> list[str]:
     ]
 
 
+#: The plant's per-tick topics: the runner activates it once the recorder has matched these too.
+PLANT_PUBLISHED = ("/clock", "/drive/feedback", "/drive/true_state")
+
+
 class GraphError(RuntimeError):
     """The graph could not run the program (a node faulted, an executable is missing, a timeout)."""
 
@@ -257,10 +261,12 @@ class GraphRunner:
         axes = self.plan.axes
         for a in axes:
             self._start(f"servo_{a}", "servo", [*ros, "-r", f"__ns:={servo_namespace(a)}"], workdir)
-        # The plant, which starts the ticks, comes last: only once the recorder has matched every
-        # other publisher, so that the first messages of every topic are recorded.
-        self._wait_for_recorder(watcher, publishers_before_the_plant(axes))
+        # The plant starts with the others, unconfigured (autostart off), so that its import and set-up
+        # overlap theirs; the ticks start only with its activation, once the recorder has matched every
+        # publisher of the graph (the plant's own included), so that the first messages of every topic
+        # are recorded.
         self._start("plant", "plant", ros, workdir)
+        self._wait_for_recorder(watcher, [*publishers_before_the_plant(axes), *PLANT_PUBLISHED])
         self._activate_plant(watcher)
 
     def _interrupt_the_run(self, watcher: _ProgressWatcher) -> None:
