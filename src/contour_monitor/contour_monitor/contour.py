@@ -261,6 +261,16 @@ class _PathGeometry:
     def __init__(self, toolpath: Toolpath) -> None:
         self.toolpath = toolpath
         self.segments = [_SegmentGeometry(seg) for seg in toolpath.segments]
+        # A segment that repeats an earlier one exactly (a pass run again: a spring pass, a pocket or an
+        # engraving cut twice) is the same set of points, at the same distance from any point: searches
+        # evaluate only the first of each shape, in order, so a tie still goes to the earliest segment.
+        # A lookup then costs the same on the tenth pass as on the first; evaluating every repeat made a
+        # program of P passes cost P times more per lookup (a 10-minute pocket took 73 times as long as
+        # a 1-minute one).
+        first_of_shape: dict[tuple, int] = {}
+        self.distinct = tuple(
+            j for j, g in enumerate(self.segments) if first_of_shape.setdefault(_shape(g), j) == j
+        )
         n = len(self.segments)
         self.n = n
         cum = [0.0]
@@ -315,13 +325,20 @@ class _PathGeometry:
         return d * self.orientation
 
     def full_search(self, x: float, y: float) -> tuple[int, float, float, int, float]:
-        """Closest segment over the whole path: ``(index, distance, s_local, where, left)``."""
+        """Closest segment over the whole path: ``(index, distance, s_local, where, left)``. Only the
+        first of segments of one shape is evaluated (:attr:`distinct`): a repeat is at the same distance."""
         best = (0, math.inf, 0.0, _INTERIOR, 0.0)
-        for i, g in enumerate(self.segments):
-            d, s, where, left = g.closest(x, y)
+        segments = self.segments
+        for i in self.distinct:
+            d, s, where, left = segments[i].closest(x, y)
             if d < best[1]:
                 best = (i, d, s, where, left)
         return best
+
+
+def _shape(g: _SegmentGeometry) -> tuple:
+    """What fixes a segment's points and direction: two segments with equal shapes are the same curve."""
+    return (g.is_arc, g.ax, g.ay, g.bx, g.by, g.cx, g.cy, g.radius, g.a0, g.sgn, g.sweep_abs)
 
 
 class _SegmentGrid:
@@ -329,12 +346,15 @@ class _SegmentGrid:
 
     Registration is conservative: a segment is listed in every cell that it meets (and possibly a few
     neighbours), so every segment within distance ``r`` of a point is listed in some cell that meets the
-    square of half-side ``r`` about the point. Only occupied cells are stored.
+    square of half-side ``r`` about the point (or its first segment of the same shape is). Only occupied
+    cells are stored.
 
     Parameters
     ----------
     segments
         The path's segment geometry.
+    distinct
+        The indices of the segments to list: the first of each shape (:attr:`_PathGeometry.distinct`).
     min_cells_per_side, max_cells_per_side
         Bounds on the path's extent over the cell size. The upper one bounds the cells a long segment is
         listed in; the lower one keeps a path of a few long segments (the diamond) from being one cell,
@@ -344,6 +364,7 @@ class _SegmentGrid:
     def __init__(
         self,
         segments: Sequence[_SegmentGeometry],
+        distinct: Sequence[int],
         min_cells_per_side: int = 8,
         max_cells_per_side: int = 1024,
     ) -> None:
@@ -371,8 +392,8 @@ class _SegmentGrid:
         # Margin for the rounding of the cell arithmetic (mm).
         self._eps_mm = 1e-9 * (1.0 + extent_mm + abs(self.x0_mm) + abs(self.y0_mm))
         self.cells: dict[int, list[int]] = {}
-        for j, g in enumerate(segments):
-            self._register(j, g)
+        for j in distinct:  # a repeat of a segment's shape is not listed (_PathGeometry.distinct)
+            self._register(j, segments[j])
         #: What a lookup needs, in one tuple (one attribute access on the per-sample path).
         self.lookup = (self.x0_mm, self.y0_mm, self.inv_cell, self.nx, self.ny, self._eps_mm, self.cells)
 
@@ -556,7 +577,7 @@ class ContourErrorEstimator:
         # index a closed path continues at).
         self._sides = ((1, self._geo.n, 0), (-1, -1, self._geo.n - 1))
         # Only needed when the window can miss a segment; a path this short is searched whole.
-        self._grid = _SegmentGrid(self._geo.segments) if self._geo.n > 1 else None
+        self._grid = _SegmentGrid(self._geo.segments, self._geo.distinct) if self._geo.n > 1 else None
         self.reset()
 
     def reset(self) -> None:
@@ -616,7 +637,7 @@ class ContourErrorEstimator:
             s_hint = 0.0
         if i0 < 0:
             best = geo.full_search(x, y)
-            evals = geo.n
+            evals = len(geo.distinct)
             self.full_searches += 1
         else:
             best, evals, first = self._local_search(i0, s_hint, x, y)
@@ -672,7 +693,7 @@ class ContourErrorEstimator:
                 self.full_searches += 1
                 full = geo.full_search(x, y)
                 # On a tie keep the window's segment, as the grid does: the hint stays where it was.
-                return (full if full[1] < best[1] else best), evals + n
+                return (full if full[1] < best[1] else best), evals + len(geo.distinct)
             outside = [j for j in near if (j - first) % n >= span]
         segs = geo.segments
         for j in outside:

@@ -341,3 +341,41 @@ def test_reference_guided_search_and_fallback():
     assert est.full_searches == 1
     assert est.last_segment_index in (2, 3)
     np.testing.assert_allclose(est.closest_point, (-H, 0.0), atol=1e-9)
+
+
+def _passes(n: int) -> Toolpath:
+    """A pocket cut ``n`` times over: rings of radius 2, 4 and 6 mm joined by radial steps."""
+    segs = []
+    for _ in range(n):
+        for i, r in enumerate((2.0, 4.0, 6.0)):
+            if i:
+                segs.append(Line((r - 2.0, 0.0), (r, 0.0)))
+            segs.append(Arc((r, 0.0), (r, 0.0), (0.0, 0.0), ccw=False))
+        segs.append(Line((6.0, 0.0), (2.0, 0.0)))
+    return Toolpath(tuple(segs), name=f"pocket x{n}")
+
+
+def test_a_pass_cut_again_costs_a_lookup_nothing_more_and_changes_no_result():
+    # Points along the second pass (of 3, or of 30), up to 40 um off the rings, with the reference
+    # anywhere on that pass: the window (about the reference's path length) covers part of it, the grid
+    # and the full search the rest, repeats included.
+    rng = np.random.default_rng(7)
+    angles = rng.uniform(0.0, 2.0 * np.pi, 400)
+    radii = rng.choice([2.0, 4.0, 6.0], 400) + rng.uniform(-0.04, 0.04, 400)
+    points = np.column_stack([radii * np.cos(angles), radii * np.sin(angles)])
+    one_pass_mm = sum(2.0 * np.pi * r for r in (2.0, 4.0, 6.0)) + 8.0
+    reference_s = one_pass_mm + rng.uniform(0.0, one_pass_mm, 400)
+    results, evaluations = {}, {}
+    for n in (3, 30):
+        est = ContourErrorEstimator(_passes(n))
+        results[n] = [est.update(p, s) for p, s in zip(points, reference_s, strict=True)]
+        evaluations[n] = est.total_evaluations
+    # The distance to the path, whatever the number of passes (the rings are the same set of points).
+    expected = [
+        abs(math.hypot(x, y) - min((2.0, 4.0, 6.0), key=lambda r: abs(math.hypot(x, y) - r)))
+        for x, y in points
+    ]
+    np.testing.assert_allclose(np.abs(results[3]), expected, atol=1e-12)
+    assert results[30] == results[3]
+    # Ten times the passes, the same work per lookup: each repeat of a segment is listed once in the grid.
+    assert evaluations[30] == evaluations[3]
