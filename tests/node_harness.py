@@ -10,7 +10,6 @@ peers do. The graph tests that kill a process mid-run watch the plant through a 
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import signal
 import threading
@@ -21,7 +20,7 @@ from pathlib import Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from cnc_ros.contract import topic
+from cnc_ros.contract import decode_recorder_progress, topic
 from cnc_ros.harness import NodeGraph
 
 #: The ROS domain ids of the node tests; the other graph tests take theirs outside this block.
@@ -62,7 +61,6 @@ class Witness:
 
     def __init__(self, domain_id: int) -> None:
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
@@ -90,8 +88,6 @@ class Witness:
         self.node.create_subscription(
             String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress")
         )
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         self._stop = False
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
@@ -103,7 +99,7 @@ class Witness:
             self.latest_tick = max(self.latest_tick, round((sec * 1_000_000_000 + nanosec) / 1_000_000))
 
     def _on_progress(self, msg) -> None:
-        self.recorder_counts = json.loads(msg.data)["counts"]
+        self.recorder_counts = decode_recorder_progress(msg.data).counts
         armed = self.kill_when
         if armed is not None and self.recorder_counts.get("/drive/feedback", 0) >= armed[1]:
             os.kill(armed[0], signal.SIGKILL)
@@ -118,22 +114,34 @@ class Witness:
             assert time.monotonic() < deadline, f"the recorder never held {feedback} ticks"
             time.sleep(0.01)
 
-    def wait_plant_published(self, feedback: int, timeout_s: float = 240.0) -> None:
-        """Wait until this witness has received ``feedback`` /drive/feedback messages of the plant."""
+    def wait_plant_published(self, feedback: int, timeout_s: float = 240.0) -> str:
+        """Wait until the plant has published ``feedback`` /drive/feedback messages, as seen first by
+        this witness or by the recorder's progress report (two readers in two processes: either may be
+        starved of CPU for seconds on a loaded host); returns which saw it."""
         deadline = time.monotonic() + timeout_s
-        while self.counts["/drive/feedback"] < feedback:
-            assert time.monotonic() < deadline, f"the plant never published {feedback} ticks"
+        while True:
+            if self.counts["/drive/feedback"] >= feedback:
+                return "witness"
+            if self.recorder_counts.get("/drive/feedback", 0) >= feedback:
+                return "recorder"
+            assert time.monotonic() < deadline, f"neither this witness nor the recorder saw {feedback} ticks"
             time.sleep(0.005)
 
     def _spin(self) -> None:
+        # Every queued message of every subscription each millisecond (cnc_ros.polled_spin.take_all), as
+        # the recorder takes them: rclpy's executor takes one message per spin, and at two per tick a
+        # witness spun that way fell so far behind on a loaded host that a run ended before it had seen
+        # tick 1 000.
+        from cnc_ros.polled_spin import take_all
+
         while not self._stop:
-            self.executor.spin_once(timeout_sec=0.01)
+            if not take_all(self.node):
+                time.sleep(0.001)
 
     def close(self) -> None:
         import rclpy
 
         self._stop = True
         self.thread.join(timeout=5)
-        self.executor.shutdown()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)

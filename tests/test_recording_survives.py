@@ -99,12 +99,6 @@ def _finish(proc: subprocess.Popen, timeout_s: float = 180.0) -> tuple[int, str]
     return proc.returncode, err
 
 
-@pytest.mark.skip(
-    reason="unreliable on a loaded 2-core host (issue #9 stays open on it): 3 of 4 runs of 2026-12-15 "
-    "failed, once the witness never saw the recorder's progress reach the kill tick in 240 s, three times "
-    "a topic's kept ticks ended more than 100 behind what the recorder reported for feedback; the "
-    "self-killing writer of src/contour_monitor/test/test_bag_reader.py checks the chunk bound meanwhile"
-)
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_sigkill_of_the_recorder_loses_at_most_100_ms(tmp_path, monkeypatch, seed):
     from contour_monitor.analysis import read_recording
@@ -136,22 +130,13 @@ def test_sigkill_of_the_recorder_loses_at_most_100_ms(tmp_path, monkeypatch, see
     # What the recording keeps of each per-tick topic ends within 100 ms of what the recorder had of
     # that topic: a starved recorder receives its topics unevenly (seen: 3199 ticks of feedback, 3041
     # of the true state, in one progress report).
-    for topics, signal_ in (
-        (("/drive/true_state",), rec.true_position_mm),
-        (("/axis_x/command", "/axis_y/command"), rec.command_v),
-    ):
-        had = min(counts.get(t, 0) for t in topics) - 1
-        kept = np.flatnonzero(~np.isnan(signal_).any(axis=1))
-        assert had - int(kept[-1]) <= MAX_LOSS_TICKS, (topics, had, int(kept[-1]))
+    # Counted per topic in the file: its per-tick arrays end with the feedback's last tick.
+    for topic in ("/drive/true_state", "/clock", "/axis_x/command", "/axis_y/command"):
+        had, kept = counts.get(topic, 0), rec.message_counts.get(topic, 0)
+        assert had - kept <= MAX_LOSS_TICKS, (topic, had, kept)
     assert rec.run_metadata is not None and rec.run_metadata["program_path"] == "circle"
 
 
-@pytest.mark.skip(
-    reason="not yet reliable (issue #9 stays open on it): after the runner's orderly interrupt (the plant's "
-    "lifecycle shutdown, then the recorder drained to the plant's last tick) 11 of 13 runs of 2026-12-15 "
-    "passed with every published tick recorded; in 2 the reliable readers (this witness's, or the "
-    "recorder's) received nothing for minutes while the plant ran, a starvation whose cause is not found"
-)
 @pytest.mark.parametrize(("signum", "domain"), [(signal.SIGINT, 210), (signal.SIGTERM, 211)])
 def test_sigint_and_sigterm_to_cnc_run_leave_a_complete_recording(tmp_path, monkeypatch, signum, domain):
     from contour_monitor.analysis import read_recording
@@ -163,7 +148,7 @@ def test_sigint_and_sigterm_to_cnc_run_leave_a_complete_recording(tmp_path, monk
     try:
         # Mid-run by the plant's own count (this reliable witness's): the recorder's may lag by seconds
         # on a loaded host (seen: its progress at tick 20 for 40 s while the plant ran on).
-        witness.wait_plant_published(random.Random(domain).randint(500, 1500))
+        seen_by = witness.wait_plant_published(random.Random(domain).randint(500, 1500))
         os.killpg(proc.pid, signum)
         code, err = _finish(proc)
         time.sleep(1.0)  # the witness takes what is still on its way
@@ -178,7 +163,8 @@ def test_sigint_and_sigterm_to_cnc_run_leave_a_complete_recording(tmp_path, monk
     assert rec.summary_counts == rec.message_counts
     recorded = rec.message_counts["/drive/feedback"]
     print(
-        f"{signal.Signals(signum).name}: {recorded} ticks recorded, {witnessed['/drive/feedback']} witnessed"
+        f"{signal.Signals(signum).name} (mid-run by the {seen_by}): {recorded} ticks recorded, "
+        f"{witnessed['/drive/feedback']} witnessed"
     )
     # On a quiet machine the plant may run its last ticks before the runner's signal reaches it: the
     # file must be complete either way.

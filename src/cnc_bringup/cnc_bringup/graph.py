@@ -294,8 +294,11 @@ class GraphRunner:
             file=sys.stderr,
             flush=True,
         )
-        plant_topics = ("/drive/feedback", "/drive/true_state", "/clock")
-        self._drain(watcher, dict.fromkeys(plant_topics, ticks), deadline)
+        expected = dict.fromkeys(("/drive/feedback", "/drive/true_state", "/clock"), ticks)
+        # And the "run interrupted" itself, with whatever else went to /diagnostics (one test run's bag
+        # lacked it: the recorder was stopped once it held the ticks).
+        expected["/diagnostics"] = watcher.diagnostics_received
+        self._drain(watcher, expected, deadline)
         last, since = dict(watcher.recorded), time.monotonic()
         while time.monotonic() < deadline and time.monotonic() - since < self.QUIET_S:
             watcher.spin_once(0.05)
