@@ -174,11 +174,19 @@ class GraphRunner:
         self.processes.append(NodeProcess(command, self.domain_id, name=name, log_path=log, nice=nice))
 
     def stop_all(self) -> None:
-        """Stop every node: SIGINT (the recorder last, so that it drains what the others sent), then
-        SIGTERM and SIGKILL for a process still running after its grace period."""
-        nodes = [p for p in self.processes if p.name != "recorder"]
+        """Stop every node: SIGINT to the plant, then to the other nodes, then to the recorder (last, so
+        that it drains what the others sent), then SIGTERM and SIGKILL for a process still running after
+        its grace period.
+
+        The plant goes first and alone: in 2 of 200 runs of ``bench/shutdown_loop.py`` it died of SIGSEGV
+        in FastDDS, destroying a publisher after a complete run, while the servos and the monitor that
+        read its topics were being destroyed at the same moment. Stopped alone, its writers go while
+        their readers still stand (a cause inferred from the stacks, not yet confirmed over as many runs).
+        """
+        plant = [p for p in self.processes if p.name == "plant"]
         recorder = [p for p in self.processes if p.name == "recorder"]
-        stop_processes([nodes, recorder], grace_s=self.GRACE_S)
+        nodes = [p for p in self.processes if p not in plant and p not in recorder]
+        stop_processes([plant, nodes, recorder], grace_s=self.GRACE_S)
 
     def run(self) -> GraphRun:
         """Start the graph, run the program, stop the graph, and report.

@@ -30,6 +30,7 @@ __all__ = [
     "decode_clock",
     "decode_joint_state",
     "decode_stamp",
+    "decode_string",
     "encode_clock",
     "encode_vector3_stamped",
 ]
@@ -100,6 +101,13 @@ def decode_stamp(data: bytes) -> tuple[int, int]:
 def decode_clock(data: bytes) -> tuple[int, int]:
     """``(sec, nanosec)`` of a serialized ``rosgraph_msgs/Clock``."""
     return decode_stamp(data)
+
+
+def decode_string(data: bytes) -> str:
+    """The text of a serialized ``std_msgs/String``; :class:`WireFormatError` if it is not one, or not
+    UTF-8 (rclpy's own conversion raises a bare ``RuntimeError`` out of the take for that)."""
+    text, _ = _string(data, _HEADER_LEN, _endian(data))
+    return text
 
 
 def encode_clock(sec: int, nanosec: int) -> bytes:

@@ -132,3 +132,23 @@ def test_truncated_joint_state_raises_wire_format_error():
     for cut in range(4, len(data)):
         with pytest.raises(wire.WireFormatError):
             wire.decode_joint_state(data[:cut])
+
+
+@pytest.mark.parametrize("text", ["", '{"counts": {}, "publishers": {}}', "µm ±0.5 — ünïcode"])
+def test_a_string_decodes_as_rclpy_serialized_it(text):
+    from std_msgs.msg import String
+
+    assert wire.decode_string(rclpy_serialization.serialize_message(String(data=text))) == text
+
+
+def test_a_string_that_is_not_utf8_or_is_cut_is_refused():
+    from std_msgs.msg import String
+
+    good = rclpy_serialization.serialize_message(String(data="abc"))
+    bad = good[:8] + b"\xff" + good[9:]  # the first character's byte: not UTF-8
+    with pytest.raises(wire.WireFormatError, match="not UTF-8"):
+        wire.decode_string(bad)
+    with pytest.raises(wire.WireFormatError, match="runs past the message"):
+        wire.decode_string(good[:9])
+    with pytest.raises(wire.WireFormatError, match="not a CDR message"):
+        wire.decode_string(b"ab")

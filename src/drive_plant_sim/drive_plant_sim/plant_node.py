@@ -26,7 +26,7 @@ from cnc_ros.contract import axis_topic, contract_topics, decode_recorder_progre
 from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_array
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.parameters import declare_node_parameters
-from cnc_ros.wire import JointStateEncoder, encode_clock
+from cnc_ros.wire import JointStateEncoder, decode_string, encode_clock
 from drive_plant_sim.build import configured_drive_plant, initial_positions_mm
 from drive_plant_sim.enable import SERVICES
 from drive_plant_sim.lifecycle import PlantLifecycle
@@ -71,7 +71,11 @@ class PlantNode(LifecycleNode):
         self.recorder = RecorderBackpressure(per_tick, lag, run["peer_timeout_s"])
         self.tick_held = False  #: the current tick waits for the recorder (run_lockstep publishes it)
         self.progress_sub = self.create_subscription(
-            String, "/recorder/progress", self._on_recorder_progress, reader_qos("/recorder/progress")
+            String,
+            "/recorder/progress",
+            self._on_recorder_progress,
+            reader_qos("/recorder/progress"),
+            raw=True,
         )
         stamp = lambda: tick_to_stamp(self.book.tick, self.period_ns)  # noqa: E731
         self.rejected = RejectedInputs(self.get_logger(), self.diag_pub, "plant", "drive_plant_sim", stamp)
@@ -199,9 +203,11 @@ class PlantNode(LifecycleNode):
         elif self.book.due():
             self._advance()
 
-    def _on_recorder_progress(self, msg: String) -> None:
+    def _on_recorder_progress(self, data: bytes) -> None:
+        # Serialized, decoded here: a String that is not UTF-8 (seen once after a run, the take then
+        # raising RuntimeError out of rclpy and ending the plant) is refused as any malformed input.
         try:
-            progress = decode_recorder_progress(msg.data)
+            progress = decode_recorder_progress(decode_string(data))
         except ValueError as exc:
             self.rejected.reject("/recorder/progress", "malformed", str(exc))
             return
