@@ -11,6 +11,7 @@ Nothing here imports rclpy.
 
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,6 +33,9 @@ from drive_plant_sim.build import drive_plant, initial_positions_mm
 from drive_plant_sim.saturation import saturation_ticks
 
 from .plan import path_axes, plan_program, program_machine
+
+#: Ticks of the reference turned into Python floats at a time (bounded memory on a long program).
+_REFERENCE_CHUNK_TICKS = 4096
 
 
 def _through_si(value_mm: float) -> float:
@@ -261,24 +265,30 @@ class Engine:
     def run(self) -> RunResult:
         """Run the program from tick 0 to the end of the dwell after the motion."""
         n = self.plan.ticks
-        ref_rows = [[_through_si(float(v)) for v in row] for row in self.interpolator.position_mm]
-        # Per-tick rows in plain lists: element-wise numpy stores cost more than the physics here.
-        rows: list[tuple] = []
-        append = rows.append
+        # mm -> m -> mm as the graph's readers see the reference: element-wise IEEE products, the values
+        # _through_si gives one by one.
+        refs = (np.asarray(self.interpolator.position_mm, dtype=float) * 1e-3) * 1e3
+        # Each tick's nine signals of each axis as raw doubles, appended per tick (element-wise numpy
+        # stores cost more than the physics here): 8 bytes a value, where the tuples of Python floats
+        # kept before cost about 40, and a 10-minute program's run held 1.4 KB a tick.
+        signals = array("d")
+        extend = signals.extend
         drives = [self.plant[a] for a in self.axes]
         pairs = list(zip(self.axes, drives, [self.controllers[a] for a in self.axes], strict=True))
         commands = dict.fromkeys(self.axes, 0.0)
         step = self.plant.step
         fault = None
         for k in range(n):
-            ref_k = ref_rows[k]
+            if k % _REFERENCE_CHUNK_TICKS == 0:  # the reference as Python floats, a chunk at a time
+                chunk = refs[k : k + _REFERENCE_CHUNK_TICKS].tolist()
+            ref_k = chunk[k % _REFERENCE_CHUNK_TICKS]
             for i, (name, drive, ctl) in enumerate(pairs):
                 xm_m = drive.measured_position_mm * 1e-3  # as the plant publishes it; the servo reads m*1e3
                 wm = drive.measured_velocity_rad_s
                 out = ctl.update(ref_k[i], xm_m * 1e3, wm)
                 commands[name] = out.command_v
                 # Disturbance over the period that ended at tick k (0 at tick 0), as /drive/true_state has it.
-                append(
+                extend(
                     (
                         xm_m,
                         wm,
@@ -294,12 +304,12 @@ class Engine:
             if fault is None and (fault := self._first_trip(k)) is not None:
                 self.plant.disable_amplifiers()  # before u(k) is applied, as the plant node does
             step(commands)
-        data = np.array(rows).reshape(n, len(self.axes), 9)
+        data = np.frombuffer(signals, dtype=float).reshape(n, len(self.axes), 9)
         time_s = np.arange(n) * self.config.sample_period_s
         # m -> mm element by element as the graph's readers convert (numpy's product is the IEEE one).
         return self.setup.evaluate(
             time_s,
-            np.array(ref_rows),
+            refs,
             data[:, :, 0] * 1e3,
             data[:, :, 1],
             data[:, :, 2] * 1e3,
