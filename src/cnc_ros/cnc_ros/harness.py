@@ -207,7 +207,7 @@ class NodeProcess:
         except (OSError, subprocess.TimeoutExpired):
             return False
         text = f"\n{_DUMP_HEADING} ({self.name}, py-spy dump --native):\n"
-        # Appended through a descriptor of its own: the process's writes keep their own offset.
+        # At the end of the log: the file description is the process's own, which is blocked or gone.
         with open(self._out.fileno(), "ab", closefd=False) as log:
             log.write(text.encode() + dump.stdout + dump.stderr)
         return dump.returncode == 0
