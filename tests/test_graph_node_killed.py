@@ -136,3 +136,16 @@ def test_a_node_killed_is_named_within_2_s_and_nothing_recorded_is_lost(tmp_path
         # What the recorder had not yet received when the graph was stopped is not in the bag: printed,
         # not asserted (an orderly interrupt drains it; a death does not wait for it).
         print(f"  recorded ticks 0..{n - 1}; the witness had seen tick {seen_tick} at the kill")
+
+
+def test_a_recording_path_refused_before_the_run_is_not_called_its_recording(tmp_path):
+    from cnc_bringup.graph import GraphError, GraphRunner
+    from cnc_core.config import load_config
+
+    existing = tmp_path / "kept.mcap"
+    existing.write_bytes(b"someone else's")
+    with pytest.raises(GraphError) as refused:
+        GraphRunner(load_config(), "circle", "ppc", record=existing, progress=False, domain_id=218).run()
+    assert "exists: refusing to overwrite a recording" in str(refused.value)
+    assert "recording up to the fault" not in str(refused.value)
+    assert existing.read_bytes() == b"someone else's"

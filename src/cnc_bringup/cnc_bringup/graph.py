@@ -195,10 +195,12 @@ class GraphRunner:
         (and named in the error) after a failed one.
         """
         workdir = Path(tempfile.mkdtemp(prefix="cnc-run-"))
+        there_before = self.record is not None and self.record.exists()  # refused: never this run's
         try:
             run = self._run(workdir)
         except GraphError as exc:
-            raise GraphError(f"{exc}\n{self._what_was_recorded()}(node logs kept in {workdir})") from exc
+            recorded = "" if there_before else self._what_was_recorded()
+            raise GraphError(f"{exc}\n{recorded}(node logs kept in {workdir})") from exc
         except KeyboardInterrupt:  # Ctrl-C: stopped on purpose, nothing to look into
             shutil.rmtree(workdir, ignore_errors=True)
             raise
