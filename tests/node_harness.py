@@ -25,6 +25,7 @@ from std_msgs.msg import String
 
 from cnc_ros.contract import decode_recorder_progress, topic
 from cnc_ros.harness import NodeGraph, domain_processes
+from cnc_ros.wire import decode_string
 
 #: The ROS domain ids of the node tests; the other graph tests take theirs outside this block.
 NODE_TEST_DOMAINS = range(60, 80)
@@ -89,7 +90,7 @@ class Witness:
                 raw=True,
             )
         self.node.create_subscription(
-            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress")
+            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress"), raw=True
         )
         self._stop = False
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -101,8 +102,8 @@ class Witness:
             sec, nanosec = self._decode(data)
             self.latest_tick = max(self.latest_tick, round((sec * 1_000_000_000 + nanosec) / 1_000_000))
 
-    def _on_progress(self, msg) -> None:
-        self.recorder_counts = decode_recorder_progress(msg.data).counts
+    def _on_progress(self, data: bytes) -> None:
+        self.recorder_counts = decode_recorder_progress(decode_string(data)).counts
         armed = self.kill_when
         if armed is not None and self.recorder_counts.get("/drive/feedback", 0) >= armed[1]:
             os.kill(armed[0], signal.SIGKILL)
