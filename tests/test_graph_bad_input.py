@@ -51,6 +51,8 @@ class Injector:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.tick = -1
+        self.reference_tick = -1  #: the newest tick /cnc/reference was seen for
+        self.command_tick: dict[str, int] = {}  #: axis -> the newest tick its servo commanded
         self.statuses: list = []
         self.node.create_subscription(Clock, "/clock", self._on_clock, reader_qos("/clock", depth=1))
         self.node.create_subscription(
@@ -60,6 +62,30 @@ class Injector:
 
     def _on_clock(self, msg: Clock) -> None:
         self.tick = max(self.tick, stamp_to_tick(msg.clock.sec, msg.clock.nanosec, PERIOD_NS))
+
+    def follow_reference(self) -> None:
+        """Track the newest /cnc/reference tick (depth 1: only the newest matters)."""
+        self.node.create_subscription(
+            JointState, "/cnc/reference", self._on_reference, reader_qos("/cnc/reference", depth=1)
+        )
+
+    def _on_reference(self, msg: JointState) -> None:
+        tick = stamp_to_tick(msg.header.stamp.sec, msg.header.stamp.nanosec, PERIOD_NS)
+        self.reference_tick = max(self.reference_tick, tick)
+
+    def follow_commands(self, axes) -> None:
+        """Track the newest tick each servo of ``axes`` commanded."""
+        for axis in axes:
+            self.node.create_subscription(
+                JointState,
+                f"/axis_{axis}/command",
+                lambda msg, axis=axis: self._on_command(axis, msg),
+                reader_qos("/axis_{axis}/command"),
+            )
+
+    def _on_command(self, axis: str, msg: JointState) -> None:
+        tick = stamp_to_tick(msg.header.stamp.sec, msg.header.stamp.nanosec, PERIOD_NS)
+        self.command_tick[axis] = max(self.command_tick.get(axis, -1), tick)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.statuses += [(s.name, s.message, {kv.key: kv.value for kv in s.values}) for s in msg.status]
@@ -136,16 +162,29 @@ def _started(inj: Injector) -> bool:
     return inj.tick >= 0
 
 
+#: Injections wait for this tick: mid-run, not in the start-up's slow first ticks (a NaN feedback of tick
+#: 0 then met the servo still waiting for the reference of its good one).
+MID_RUN_TICK = 50
+
+
 def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_the_engine(program):
     domain = 171
     expected = Engine(load_config(), program, STRATEGY).run().summary()
     inj = Injector(domain)
+    inj.follow_reference()
     for name in ("/axis_x/command", "/drive/feedback", "/cnc/reference", "/drive/true_state", "/clock"):
         inj.publisher(JointState if name != "/clock" else Clock, name)  # matched while the graph starts
     proc = _cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
     try:
         assert inj.spin_until(lambda: _started(inj), 120.0), "the graph did not start"
         assert all(p.get_subscription_count() > 0 for p in inj.pubs.values())
+        # The future reference (k + 250) must meet the interpolator's own, already there, to be refused
+        # as "again": a reference the interpolator has not sent yet would be taken (the first wins).
+        assert inj.spin_until(
+            lambda: inj.tick >= MID_RUN_TICK and inj.reference_tick >= inj.tick + 1000, 60.0
+        ), (inj.tick, inj.reference_tick)
+        inj.spin_until(lambda: False, 0.2)  # the servos and the monitor have those references too
+        assert inj.reference_tick >= inj.tick + 500, (inj.tick, inj.reference_tick)
         to_plant = _inject_everywhere(inj)
         out, err = proc.communicate(timeout=120)
         inj.spin_until(lambda: False, 0.5)  # the last /diagnostics
@@ -177,10 +216,11 @@ def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_t
 def test_a_tick_whose_only_command_was_rejected_stops_the_run_safely_within_2_s(program):
     domain = 172
     inj = Injector(domain)
+    inj.follow_commands(("x", "y"))
     inj.publisher(JointState, "/axis_x/command")
     proc = _cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
     try:
-        assert inj.spin_until(lambda: _started(inj), 120.0), "the graph did not start"
+        assert inj.spin_until(lambda: inj.tick >= MID_RUN_TICK, 120.0), "the graph did not start"
         servo_x = [
             pid
             for pid in domain_processes(domain)
@@ -195,10 +235,11 @@ def test_a_tick_whose_only_command_was_rejected_stops_the_run_safely_within_2_s(
         os.kill(servo_x[0], signal.SIGSTOP)
         last = [inj.tick, time.monotonic()]
 
-        def stalled() -> bool:  # the plant waits at its tick for the stopped servo's command
+        def stalled() -> bool:  # the plant waits at its tick for the stopped servo's command only
             if inj.tick != last[0]:
                 last[:] = [inj.tick, time.monotonic()]
-            return time.monotonic() - last[1] > 0.3
+            waits_for_x = inj.command_tick.get("x", -1) < inj.tick == inj.command_tick.get("y", -1)
+            return waits_for_x and time.monotonic() - last[1] > 0.3
 
         assert inj.spin_until(stalled, 10.0)
         k = inj.tick

@@ -150,9 +150,14 @@ class TickPairing:
         return None
 
     def note_refused_feedback(self, tick: int | None, reason: str) -> None:
-        """A feedback of ``tick`` (None: unreadable stamp) was refused: if it was the expected one, the
-        expected tick has :data:`REJECTED_GRACE_S` for a good one (see :meth:`refused_overdue`)."""
-        if self.refused is None and (tick is None or self.next_tick in (None, tick)):
+        """A feedback of ``tick`` (None: unreadable stamp) was refused: if it was the expected one and
+        no good one of that tick is here yet, the expected tick has :data:`REJECTED_GRACE_S` for a good
+        one (see :meth:`refused_overdue`).
+
+        A good feedback already waiting for its reference settles the tick: a bad copy after it (the CI
+        saw one at tick 0, whose reference came late) must not fault a servo that has what it needs."""
+        expected = FIRST_TICK if self.next_tick is None else self.next_tick
+        if self.refused is None and tick in (None, expected) and expected not in self.pending:
             self.refused = (self._clock(), reason)
 
     def refused_overdue(self) -> str | None:

@@ -167,3 +167,18 @@ def test_feedback_from_the_past_or_far_future_is_refused_and_a_refused_expected_
     assert "tick 1" in pairing.refused_overdue() and "nan" in pairing.refused_overdue()
     pairing.add_feedback(1, 0.0, 0.0)  # a good one came after all
     assert pairing.refused is None and pairing.refused_overdue() is None
+
+
+def test_a_bad_copy_after_the_good_feedback_of_the_tick_is_no_fault():
+    now = [0.0]
+    pairing = TickPairing(clock=lambda: now[0])
+    # The good feedback of tick 0 waits for its reference; a NaN copy of tick 0 then comes.
+    pairing.add_feedback(0, 0.0, 0.0)
+    pairing.note_refused_feedback(0, "position [nan] of joints ['x']")
+    now[0] = 10 * REJECTED_GRACE_S  # the reference is late
+    assert pairing.refused_overdue() is None
+    pairing.add_reference(0, 0.0)
+    assert pairing.pop_ready()[0] == 0
+    pairing.note_refused_feedback(None, "unreadable stamp")  # tick 1 expected, none here: grace runs
+    now[0] += REJECTED_GRACE_S * 1.1
+    assert "tick 1" in pairing.refused_overdue()
