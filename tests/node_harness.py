@@ -4,7 +4,8 @@ The node tests of cnc_interpolator and contour_monitor (``src/*/test/test_*_node
 tests/test_contour_bound_engine.py drive their node through a :class:`~cnc_ros.harness.NodeGraph` on a
 ROS domain of their own block, 60-79 (each file its own ids), so that they never see another test's
 nodes; and they stand in for the node's peers with publishers offering the contract's QoS, as the
-peers do. The graph tests that kill a process mid-run watch the plant through a :class:`Witness`.
+peers do. The graph tests start `cnc run` with :func:`cnc_run`, find its nodes with :func:`node_pid`,
+check with :func:`wait_gone` that none is left, and watch the plant through a :class:`Witness`.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -21,7 +24,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from cnc_ros.contract import decode_recorder_progress, topic
-from cnc_ros.harness import NodeGraph
+from cnc_ros.harness import NodeGraph, domain_processes
+from cnc_ros.wire import decode_string
 
 #: The ROS domain ids of the node tests; the other graph tests take theirs outside this block.
 NODE_TEST_DOMAINS = range(60, 80)
@@ -86,7 +90,7 @@ class Witness:
                 raw=True,
             )
         self.node.create_subscription(
-            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress")
+            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress"), raw=True
         )
         self._stop = False
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -98,8 +102,8 @@ class Witness:
             sec, nanosec = self._decode(data)
             self.latest_tick = max(self.latest_tick, round((sec * 1_000_000_000 + nanosec) / 1_000_000))
 
-    def _on_progress(self, msg) -> None:
-        self.recorder_counts = decode_recorder_progress(msg.data).counts
+    def _on_progress(self, data: bytes) -> None:
+        self.recorder_counts = decode_recorder_progress(decode_string(data)).counts
         armed = self.kill_when
         if armed is not None and self.recorder_counts.get("/drive/feedback", 0) >= armed[1]:
             os.kill(armed[0], signal.SIGKILL)
@@ -145,3 +149,40 @@ class Witness:
         self.thread.join(timeout=5)
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
+
+
+def cnc_run(domain_id: int, *args: str, tmpdir: Path | None = None) -> subprocess.Popen:
+    """`cnc run --no-progress ARGS` on ``domain_id`` (discovery on localhost), in a session of its own,
+    stdout and stderr piped as text; ``tmpdir`` its TMPDIR (where the runner keeps the node logs)."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    if tmpdir is not None:
+        env["TMPDIR"] = str(tmpdir)
+    return subprocess.Popen(
+        [sys.executable, "-m", "cnc_bringup.cli", "run", "--no-progress", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def node_pid(domain_id: int, executable: str, marker: str = "") -> int | None:
+    """The pid of a node process on ``domain_id``: the one running ``executable`` whose command line
+    holds ``marker`` (a servo's ``__ns:=/axis_x``); None when there is none."""
+    for pid in domain_processes(domain_id):
+        try:
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        if any(Path(a).name == executable for a in argv[:2]) and marker in " ".join(argv):
+            return pid
+    return None
+
+
+def wait_gone(domain_id: int, timeout_s: float = 20.0) -> list[int]:
+    """Wait until no process runs on ``domain_id``; the pids still running after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while (left := domain_processes(domain_id)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return left

@@ -7,8 +7,6 @@ domain id in their environment, so a test can check that nothing it started is l
 import json
 import os
 import signal
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +20,8 @@ from cnc_bringup.graph import GraphRunner
 from cnc_core.config import load_config
 from cnc_ros.harness import domain_processes
 
+from node_harness import cnc_run, wait_gone
+
 pytestmark = pytest.mark.slow
 
 PER_TICK_TOPICS = (
@@ -33,16 +33,6 @@ PER_TICK_TOPICS = (
     "/axis_y/estimate",
     "/monitor/contour_error",
 )
-
-
-def wait_gone(domain_id: int, timeout: float = 20.0) -> list[int]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        left = domain_processes(domain_id)
-        if not left:
-            return []
-        time.sleep(0.2)
-    return domain_processes(domain_id)
 
 
 @pytest.fixture(scope="module")
@@ -164,24 +154,10 @@ def test_recording_is_readable_by_mcap_ros2(circle_runs):
     assert any(m.name == "rosbag2" for m in metadata)
 
 
-def _cnc_run(domain_id: int, *args: str, tmpdir: Path | None = None) -> subprocess.Popen:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    if tmpdir is not None:
-        env["TMPDIR"] = str(tmpdir)
-    return subprocess.Popen(
-        [sys.executable, "-m", "cnc_bringup.cli", "run", "--no-progress", *args],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-
-
 def cnc_run_to_the_end(domain_id: int, *args: str, timeout_s: float = 300.0) -> tuple[int, str, str]:
     """`cnc run ARGS` on ``domain_id``: (exit code, stdout, stderr); its process group is killed if it
     outlives ``timeout_s``."""
-    proc = _cnc_run(domain_id, *args)
+    proc = cnc_run(domain_id, *args)
     try:
         out, err = proc.communicate(timeout=timeout_s)
     finally:
@@ -216,7 +192,7 @@ def test_ctrl_c_stops_every_process(tmp_path):
     domain = 83
     scratch = tmp_path / "scratch"
     scratch.mkdir()
-    proc = _cnc_run(domain, "--path", "circle", "--strategy", "ppc", tmpdir=scratch)
+    proc = cnc_run(domain, "--path", "circle", "--strategy", "ppc", tmpdir=scratch)
     try:
         deadline = time.monotonic() + 60
         while len(domain_processes(domain)) < 7 and time.monotonic() < deadline:  # runner + 6 nodes

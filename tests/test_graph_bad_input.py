@@ -23,13 +23,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from test_graph import _cnc_run, wait_gone
 
 from cnc_bringup.engine import Engine
 from cnc_core.config import load_config
 from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
 from cnc_ros.contract import reader_qos, topic
 from cnc_ros.harness import domain_processes
+
+from node_harness import cnc_run, wait_gone
 
 pytestmark = pytest.mark.slow
 
@@ -174,7 +175,7 @@ def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_t
     inj.follow_reference()
     for name in ("/axis_x/command", "/drive/feedback", "/cnc/reference", "/drive/true_state", "/clock"):
         inj.publisher(JointState if name != "/clock" else Clock, name)  # matched while the graph starts
-    proc = _cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
+    proc = cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
     try:
         assert inj.spin_until(lambda: _started(inj), 120.0), "the graph did not start"
         assert all(p.get_subscription_count() > 0 for p in inj.pubs.values())
@@ -218,7 +219,7 @@ def test_a_tick_whose_only_command_was_rejected_stops_the_run_safely_within_2_s(
     inj = Injector(domain)
     inj.follow_commands(("x", "y"))
     inj.publisher(JointState, "/axis_x/command")
-    proc = _cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
+    proc = cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
     try:
         assert inj.spin_until(lambda: inj.tick >= MID_RUN_TICK, 120.0), "the graph did not start"
         servo_x = [

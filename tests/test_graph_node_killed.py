@@ -24,28 +24,24 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cnc_ros.harness import domain_processes
 from contour_monitor.analysis import read_recording
 
-from node_harness import Witness
+from node_harness import Witness, cnc_run, node_pid, wait_gone
 
 pytestmark = pytest.mark.slow
 
 #: How the runner names each node, and how its process is told from the others on the command line.
 NODES = {
-    "servo_x": ("/servo ", "__ns:=/axis_x"),
-    "plant": ("/plant ", ""),
-    "interpolator": ("/interpolator ", ""),
-    "monitor": ("/monitor ", ""),
-    "recorder": ("/recorder ", ""),
+    "servo_x": ("servo", "__ns:=/axis_x"),
+    "plant": ("plant", ""),
+    "interpolator": ("interpolator", ""),
+    "monitor": ("monitor", ""),
+    "recorder": ("recorder", ""),
 }
 DOMAINS = {name: 213 + i for i, name in enumerate(NODES)}
 STARTUP_DELAY_S = 0.5
@@ -54,48 +50,16 @@ MID_RUN_TICK = 800
 DETECTION_BOUND_S = 2.0
 
 
-def _node_pid(domain: int, name: str) -> int | None:
-    executable, marker = NODES[name]
-    for pid in domain_processes(domain):
-        try:
-            command = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except OSError:
-            continue
-        if executable in command and marker in command:
-            return pid
-    return None
-
-
-def _wait_gone(domain: int, timeout_s: float = 20.0) -> list[int]:
-    deadline = time.monotonic() + timeout_s
-    while (left := domain_processes(domain)) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    return left
-
-
-def _run(domain: int, record: Path) -> subprocess.Popen:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    args = ["run", "--no-progress", "--path", "circle", "--record", str(record)]
-    return subprocess.Popen(
-        [sys.executable, "-m", "cnc_bringup.cli", *args],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-
-
 @pytest.mark.parametrize("moment", ["start-up", "mid-run"])
 @pytest.mark.parametrize("name", list(NODES))
 def test_a_node_killed_is_named_within_2_s_and_nothing_recorded_is_lost(tmp_path, name, moment):
     domain = DOMAINS[name]
     record = tmp_path / "run.mcap"
     witness = Witness(domain) if moment == "mid-run" else None
-    proc = _run(domain, record)
+    proc = cnc_run(domain, "--path", "circle", "--record", str(record))
     try:
         deadline = time.monotonic() + 120.0
-        while (pid := _node_pid(domain, name)) is None:
+        while (pid := node_pid(domain, *NODES[name])) is None:
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1]
             time.sleep(0.02)
         if witness is None:
@@ -118,7 +82,7 @@ def test_a_node_killed_is_named_within_2_s_and_nothing_recorded_is_lost(tmp_path
     assert proc.returncode == 1, err
     assert f"{name} exited early with -9" in err, err
     assert detection_s <= DETECTION_BOUND_S, err
-    assert _wait_gone(domain) == [], "a process of the run is still running"
+    assert wait_gone(domain) == [], "a process of the run is still running"
     if moment == "start-up" and not record.exists():  # the recorder had not yet opened it
         assert f"no recording: the run ended before the recorder opened {record}" in err, err
         return

@@ -8,13 +8,15 @@ bit, trip included. Own ROS_DOMAIN_IDs (107-108), localhost discovery; no proces
 
 import numpy as np
 import pytest
-from test_graph import cnc_run_to_the_end, wait_gone
+from test_graph import cnc_run_to_the_end
 
 from axis_servo.following_error import TRIP_STATUS_NAME
 from cnc_bringup.engine import Engine
 from cnc_bringup.graph import GraphRunner
 from cnc_core.config import load_config
 from contour_monitor.analysis import read_recording
+
+from node_harness import wait_gone
 
 pytestmark = pytest.mark.slow
 

@@ -27,67 +27,28 @@ import os
 import random
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cnc_ros.harness import domain_processes
-
-from node_harness import Witness
+from node_harness import Witness, cnc_run, node_pid, wait_gone
 
 pytestmark = pytest.mark.slow
 
 #: 100 ms of run at the shipped 1 kHz sample rate: what a SIGKILL of the recorder may cost.
 MAX_LOSS_TICKS = 100
-
-
-def _cnc_run(domain_id: int, record: Path, scratch: Path) -> subprocess.Popen:
-    env = dict(
-        os.environ,
-        ROS_DOMAIN_ID=str(domain_id),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        TMPDIR=str(scratch),
-    )
-    args = ["run", "--no-progress", "--path", "circle", "--strategy", "zpetc+ppc+dc+ffric"]
-    return subprocess.Popen(
-        [sys.executable, "-m", "cnc_bringup.cli", *args, "--record", str(record)],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-
-
-def _node_pid(domain_id: int, executable: str) -> int:
-    for pid in domain_processes(domain_id):
-        try:
-            argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if any(Path(a.decode(errors="replace")).name == executable for a in argv[:2]):
-            return pid
-    raise AssertionError(f"no {executable} process on the domain")
+CIRCLE = ("--path", "circle", "--strategy", "zpetc+ppc+dc+ffric")
 
 
 def _wait_for_node(domain_id: int, proc: subprocess.Popen, executable: str, timeout_s: float = 120.0) -> int:
     deadline = time.monotonic() + timeout_s
     while True:
-        try:
-            return _node_pid(domain_id, executable)
-        except AssertionError:
-            assert proc.poll() is None and time.monotonic() < deadline, f"no {executable} started"
-            time.sleep(0.1)
-
-
-def _wait_gone(domain_id: int, timeout_s: float = 30.0) -> list[int]:
-    deadline = time.monotonic() + timeout_s
-    while domain_processes(domain_id) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    return domain_processes(domain_id)
+        pid = node_pid(domain_id, executable)
+        if pid is not None:
+            return pid
+        assert proc.poll() is None and time.monotonic() < deadline, f"no {executable} started"
+        time.sleep(0.1)
 
 
 def _finish(proc: subprocess.Popen, timeout_s: float = 180.0) -> tuple[int, str]:
@@ -108,7 +69,7 @@ def test_sigkill_of_the_recorder_loses_at_most_100_ms(tmp_path, monkeypatch, see
     record = tmp_path / "killed.mcap"
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # as the graph's nodes
     witness = Witness(domain)
-    proc = _cnc_run(domain, record, tmp_path)
+    proc = cnc_run(domain, *CIRCLE, "--record", str(record), tmpdir=tmp_path)
     try:
         witness.kill_recorder_when_it_holds(_wait_for_node(domain, proc, "recorder"), kill_at)
         code, err = _finish(proc)
@@ -117,7 +78,7 @@ def test_sigkill_of_the_recorder_loses_at_most_100_ms(tmp_path, monkeypatch, see
     counts, published = witness.at_kill
     received = counts["/drive/feedback"] - 1  # the last tick the recorder had received
     assert code == 1 and "recorder" in err, err
-    assert _wait_gone(domain) == []
+    assert wait_gone(domain, 30.0) == []
 
     rec = read_recording(record)
     assert not rec.complete
@@ -144,7 +105,7 @@ def test_sigint_and_sigterm_to_cnc_run_leave_a_complete_recording(tmp_path, monk
     record = tmp_path / "stopped.mcap"
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     witness = Witness(domain)
-    proc = _cnc_run(domain, record, tmp_path)
+    proc = cnc_run(domain, *CIRCLE, "--record", str(record), tmpdir=tmp_path)
     try:
         # Mid-run by the plant's own count (this reliable witness's): the recorder's may lag by seconds
         # on a loaded host (seen: its progress at tick 20 for 40 s while the plant ran on).
@@ -156,7 +117,7 @@ def test_sigint_and_sigterm_to_cnc_run_leave_a_complete_recording(tmp_path, monk
     finally:
         witness.close()
     assert code == 130, err
-    assert _wait_gone(domain) == []
+    assert wait_gone(domain, 30.0) == []
 
     rec = read_recording(record)
     assert rec.complete and rec.problems == [], rec.problems

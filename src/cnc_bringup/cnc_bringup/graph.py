@@ -34,6 +34,7 @@ from cnc_core.parameters import RUN_PARAMETERS
 from cnc_interpolator.lookahead import last_tick_allowed
 from cnc_ros.contract import axis_topic, contract_topics, decode_recorder_progress
 from cnc_ros.harness import NodeProcess, find_executable, stop_processes
+from cnc_ros.wire import decode_string
 
 from .engine import prepare_run
 from .node_parameters import RunOptions, servo_namespace, write_parameter_file
@@ -600,7 +601,7 @@ class RunProgress:
             DiagnosticArray, "/diagnostics", self._on_diagnostics, reader_qos("/diagnostics")
         )
         node.create_subscription(
-            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress")
+            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress"), raw=True
         )
 
     @property
@@ -616,9 +617,10 @@ class RunProgress:
         """The ``topics`` of which the recorder has matched no publisher yet."""
         return [t for t in topics if self.recorder_publishers.get(t, 0) < 1]
 
-    def _on_progress(self, msg) -> None:
+    def _on_progress(self, data: bytes) -> None:
+        # Serialized, as the plant takes it: a String rclpy cannot convert raises out of the take.
         with contextlib.suppress(ValueError):  # not the recorder's: the last good report stands
-            progress = decode_recorder_progress(msg.data)
+            progress = decode_recorder_progress(decode_string(data))
             self.recorded, self.recorder_publishers = progress.counts, progress.publishers
 
     def _on_diagnostics(self, msg) -> None:
@@ -643,8 +645,8 @@ class _ProgressWatcher(RunProgress):
         self.last_wall = 0.0
         super().__init__(self.node)
 
-    def _on_progress(self, msg) -> None:
-        super()._on_progress(msg)
+    def _on_progress(self, data: bytes) -> None:
+        super()._on_progress(data)
         now = time.monotonic()
         if self.clock_ticks and self.first_wall is None:
             self.first_wall = now
