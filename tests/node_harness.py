@@ -186,3 +186,15 @@ def wait_gone(domain_id: int, timeout_s: float = 20.0) -> list[int]:
     while (left := domain_processes(domain_id)) and time.monotonic() < deadline:
         time.sleep(0.1)
     return left
+
+
+def kill_what_is_left(domain_id: int, timeout_s: float = 10.0) -> list[int]:
+    """After a failed test: wait up to ``timeout_s`` for the processes on ``domain_id`` to end (a runner
+    killed outright SIGTERMs its nodes), then SIGKILL those left; returns their pids. A node left
+    running would load the machine for every later test."""
+    left = wait_gone(domain_id, timeout_s)
+    for pid in left:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGCONT)
+            os.kill(pid, signal.SIGKILL)
+    return left

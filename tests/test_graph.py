@@ -61,6 +61,7 @@ def circle_runs(tmp_path_factory):
             runner.stop_all()
         # Every node ended on the runner's SIGINT: none had to be terminated or killed (issue #9.7).
         assert runs[-1].summary["forced_shutdown"] == {}
+        assert runs[-1].summary["teardown_cut"] == []  # none needed its teardown deadline either
         assert wait_gone(domain) == []
         assert list(scratch.iterdir()) == [], "the runner left its temporary directory behind"
     tempfile.tempdir = saved_tempdir
@@ -183,6 +184,7 @@ def test_cnc_run_json_and_no_process_left(tmp_path):
     assert summary["startup_s"] > 0 and summary["shutdown_s"] > 0
     assert summary["startup_s"] + summary["wall_s"] + summary["shutdown_s"] < elapsed_s + 0.4
     assert summary["forced_shutdown"] == {}, err
+    assert summary["teardown_cut"] == [], err
     assert "tick_period" not in summary  # a lockstep run has no wall-clock periods
     assert (tmp_path / "d.mcap").is_file()
     assert wait_gone(domain) == []

@@ -106,9 +106,9 @@ def _run_by_hand(tmp_path: Path, domain: int, expected: dict[str, int]) -> Path:
         graph.spin_until(lambda: progress.holds(expected), DRAIN_TIMEOUT_S)
         _fail_if_one_exited(procs)
     finally:
-        # As the runner does: SIGINT to the plant (the last line), then to the other nodes, then to the
-        # recorder (the first line), so that it drains what the others sent.
-        stop_processes([procs[-1:], procs[1:-1], procs[:1]], grace_s=10.0)
+        # As the runner does: SIGINT to the plant (the last line), then to each other node, then to the
+        # recorder (the first line), so that it drains what the others sent; one at a time.
+        stop_processes([[p] for p in procs[-1:] + procs[1:-1] + procs[:1]], grace_s=10.0)
         graph.close()
     for p in procs:
         assert p.ended_by == "SIGINT" and p.returncode in (0, -2, 130), (

@@ -39,7 +39,7 @@ from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_arr
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet, call_service
 from cnc_ros.parameters import accept_updates, declare_node_parameters
-from cnc_ros.process import init_node_process, report_a_slow_teardown
+from cnc_ros.process import bound_the_teardown, init_node_process, node_main
 from cnc_ros.wire import JointStateEncoder
 
 __all__ = ["EXIT_FAULT", "EXIT_USAGE", "ServoNode", "main"]
@@ -221,6 +221,7 @@ def run_lockstep(node: ServoNode) -> int:
                 node.report_waiting()
 
 
+@node_main
 def main(args: Sequence[str] | None = None) -> int:
     """``servo --ros-args -r __ns:=/axis_x [--params-file P]``: the lockstep fast loop."""
     init_node_process(args)
@@ -239,7 +240,7 @@ def main(args: Sequence[str] | None = None) -> int:
         code = EXIT_FAULT if node is not None and node.fault else 0
     finally:
         if node is not None:
-            report_a_slow_teardown()
+            bound_the_teardown()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

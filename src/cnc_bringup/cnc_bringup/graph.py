@@ -34,6 +34,7 @@ from cnc_core.parameters import RUN_PARAMETERS
 from cnc_interpolator.lookahead import last_tick_allowed
 from cnc_ros.contract import axis_topic, contract_topics, decode_recorder_progress
 from cnc_ros.harness import NodeProcess, find_executable, stop_processes
+from cnc_ros.process import TEARDOWN_DEADLINE_S, TEARDOWN_SIGNAL
 from cnc_ros.wire import decode_string
 
 from .engine import prepare_run
@@ -161,6 +162,8 @@ class GraphRunner:
         self.processes: list[NodeProcess] = []
         self._moments: dict[str, float] = {}
         self.cpu_us_per_tick: dict[str, float] = {}
+        #: The nodes whose teardown hit its deadline (:func:`cnc_ros.process.bound_the_teardown`).
+        self.teardown_cut: list[str] = []
 
     def _start(self, name: str, kind: str, args: list[str], workdir: Path) -> None:
         package, exe = EXECUTABLES[kind]
@@ -175,19 +178,22 @@ class GraphRunner:
         self.processes.append(NodeProcess(command, self.domain_id, name=name, log_path=log, nice=nice))
 
     def stop_all(self) -> None:
-        """Stop every node: SIGINT to the plant, then to the other nodes, then to the recorder (last, so
-        that it drains what the others sent), then SIGTERM and SIGKILL for a process still running after
-        its grace period.
+        """Stop every node, one at a time: SIGINT to the plant, then to each other node, then to the
+        recorder (last, so that it drains what the others sent); then SIGTERM and SIGKILL for a process
+        still running after its grace period.
 
-        The plant goes first and alone: in 2 of 200 runs of ``bench/shutdown_loop.py`` it died of SIGSEGV
-        in FastDDS, destroying a publisher after a complete run, while the servos and the monitor that
-        read its topics were being destroyed at the same moment. Stopped alone, its writers go while
-        their readers still stand (a cause inferred from the stacks, not yet confirmed over as many runs).
+        One at a time because FastDDS's teardown is not safe against a peer's teardown at the same
+        moment. A participant's deletion can livelock while a discovery callback, announcing a peer's
+        reader gone, is in flight (a servo found spinning in ``DomainParticipant::set_listener`` for
+        20 min, by py-spy and gdb; eProsima/Fast-DDS#6513), and the plant died of SIGSEGV destroying a
+        publisher in 2 of 200 runs of ``bench/shutdown_loop.py`` while its readers were being destroyed.
+        Alone, a node's goodbye meets no other one. Each node also bounds its own teardown
+        (:func:`cnc_ros.process.bound_the_teardown`).
         """
         plant = [p for p in self.processes if p.name == "plant"]
         recorder = [p for p in self.processes if p.name == "recorder"]
         nodes = [p for p in self.processes if p not in plant and p not in recorder]
-        stop_processes([plant, nodes, recorder], grace_s=self.GRACE_S)
+        stop_processes([[p] for p in plant + nodes + recorder], grace_s=self.GRACE_S)
 
     def run(self) -> GraphRun:
         """Start the graph, run the program, stop the graph, and report.
@@ -259,6 +265,7 @@ class GraphRunner:
         forced = self._check_exits()
         summary = self._report(recording, wall_s, diagnostics)
         summary["forced_shutdown"] = forced
+        summary["teardown_cut"] = self.teardown_cut
         # Seen through the recorder's 5 Hz progress: each figure is late by up to 0.2 s.
         at = self._moments
         summary["startup_s"] = at.get("first_tick", at["last_tick"]) - at["launch"]
@@ -355,14 +362,29 @@ class GraphRunner:
         """Raise for a node that failed; return the nodes that ignored SIGINT after the run.
 
         A node that had to be terminated or killed after the run did not fail it: everything it sent is
-        in the recording (checked by the report). Seen now and then with a servo whose rclpy/FastDDS
-        shutdown hangs; reported, not hidden.
+        in the recording (checked by the report). Nor did one whose teardown its own deadline cut short
+        (:attr:`teardown_cut`): FastDDS's participant deletion can livelock, the cause of the servos
+        once seen deaf to SIGINT here. Both are reported, not hidden.
         """
         forced = {p.name: p.ended_by for p in self.processes if p.ended_by in ("SIGTERM", "SIGKILL")}
-        failed = [p for p in self.processes if p.returncode not in CLEAN_EXITS and p.name not in forced]
+        cut = [p for p in self.processes if p.returncode == -TEARDOWN_SIGNAL and p.name not in forced]
+        failed = [
+            p
+            for p in self.processes
+            if p.returncode not in CLEAN_EXITS and p.name not in forced and p not in cut
+        ]
         if failed:
             p = failed[0]
             raise GraphError(f"{p.name} exited with {p.returncode}:\n{p.tail()}")
+        for p in cut:
+            print(
+                f"cnc run: {p.name}'s DDS teardown outlasted {TEARDOWN_DEADLINE_S:g} s and was cut short "
+                "(FastDDS's participant deletion livelock, eProsima/Fast-DDS#6513; what it sent is "
+                "recorded)",
+                file=sys.stderr,
+            )
+            print(p.stack_report(), file=sys.stderr)
+        self.teardown_cut = sorted(p.name for p in cut)
         for p in self.processes:
             if p.name in forced:
                 print(

@@ -213,8 +213,8 @@ class NodeProcess:
         return dump.returncode == 0
 
     def stack_report(self) -> str:
-        """Its output from the first stack report on (faulthandler's report of a slow teardown,
-        :func:`cnc_ros.process.report_a_slow_teardown`, or the dump taken before SIGKILL); '' if none."""
+        """Its output from the first stack report on (faulthandler's report of a slow teardown, armed
+        by :func:`cnc_ros.process.bound_the_teardown`, or the dump taken before SIGKILL); '' if none."""
         text = self.output()
         starts = [i for i in (text.find("Timeout ("), text.find(_DUMP_HEADING)) if i >= 0]
         return text[min(starts) :] if starts else ""

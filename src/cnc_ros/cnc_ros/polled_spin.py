@@ -25,7 +25,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-from cnc_ros.process import report_a_slow_teardown
+from cnc_ros.process import bound_the_teardown
 
 __all__ = ["run_polled_node", "spin_polled", "spin_ready_callbacks", "take_all", "take_queued"]
 
@@ -175,7 +175,7 @@ def run_polled_node(
         if node is not None:
             if teardown is not None:
                 teardown(node)
-            report_a_slow_teardown()
+            bound_the_teardown()
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

@@ -17,12 +17,16 @@ DDS threads.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import ctypes
 import faulthandler
+import functools
 import os
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import NoReturn, TypeVar
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
@@ -30,10 +34,14 @@ from rclpy.signals import SignalHandlerOptions
 __all__ = [
     "DEFAULT_DISCOVERY_RANGE",
     "PARENT_PID_VARIABLE",
+    "TEARDOWN_DEADLINE_S",
     "TEARDOWN_REPORT_S",
+    "TEARDOWN_SIGNAL",
+    "bound_the_teardown",
     "die_with_parent",
+    "exit_at_once",
     "init_node_process",
-    "report_a_slow_teardown",
+    "node_main",
 ]
 
 #: The discovery range of a node whose environment does not choose one.
@@ -43,6 +51,11 @@ PARENT_PID_VARIABLE = "CNC_PARENT_PID"
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 #: Seconds a node's rclpy/DDS teardown may take before it writes its threads' stacks to its log.
 TEARDOWN_REPORT_S = 3.0
+#: Seconds after which a node whose teardown still runs is ended by :data:`TEARDOWN_SIGNAL` (less than
+#: the runner's SIGINT grace, so that it ends itself before it is called deaf).
+TEARDOWN_DEADLINE_S = 6.0
+#: The signal that ends a teardown past its deadline (default action: the process terminates).
+TEARDOWN_SIGNAL = signal.SIGALRM
 
 
 def die_with_parent() -> bool:
@@ -83,13 +96,51 @@ def init_node_process(
     rclpy.init(args=args, signal_handler_options=signal_handler_options)
 
 
-def report_a_slow_teardown(seconds: float = TEARDOWN_REPORT_S) -> None:
-    """Arm a report for the teardown that follows (``destroy_node``, ``rclpy.shutdown``, the exit).
+def bound_the_teardown(report_s: float = TEARDOWN_REPORT_S, deadline_s: float = TEARDOWN_DEADLINE_S) -> None:
+    """Bound the teardown that follows (``destroy_node``, ``rclpy.shutdown``, the exit) in time.
 
-    Should the process still be alive ``seconds`` later, faulthandler writes the Python stack of every
-    thread to stderr. It does so from a C thread of its own, without the GIL, so the report comes also
-    when the main thread is blocked in DDS's native teardown: the state in which a node ignores SIGINT
-    (Python's handler runs only between bytecodes of the main thread) and SIGTERM (rclpy's handler only
-    wakes wait sets). Nothing is written when the process exits in time.
+    Should the process still be alive ``report_s`` later, faulthandler writes the Python stack of every
+    thread to stderr; ``deadline_s`` after the call the kernel ends it with :data:`TEARDOWN_SIGNAL`
+    (its default action, so exit status ``-SIGALRM``). Neither needs the GIL: faulthandler writes from
+    a C thread of its own, and the signal's default action is the kernel's. Both are needed because
+    FastDDS 2.14 can livelock in the participant's deletion (``DomainParticipant::set_listener``
+    busy-waits for a discovery callback that waits for the lock the busy wait keeps taking; caught by
+    py-spy and gdb in a servo here, spinning for 20 min; eProsima/Fast-DDS#6513): the main thread holds
+    the GIL in native code, deaf to SIGINT (Python's handler runs between bytecodes) and to SIGTERM
+    (rclpy's handler only wakes wait sets). Call it after everything the node owes is written (the
+    recorder closes its MCAP first): all a deadline can cut short is the DDS goodbye to its peers.
+    Nothing happens when the process exits in time.
     """
-    faulthandler.dump_traceback_later(seconds, exit=False)
+    faulthandler.dump_traceback_later(report_s, exit=False)
+    signal.signal(TEARDOWN_SIGNAL, signal.SIG_DFL)
+    signal.setitimer(signal.ITIMER_REAL, deadline_s)
+
+
+def exit_at_once(code: int) -> NoReturn:
+    """End the process with ``code`` now that rclpy is shut down: the atexit functions run (rclpy's
+    logging shutdown among them) and the standard streams are flushed, but the interpreter's
+    finalization (the collection and teardown of numpy, scipy, control and rclpy's modules) is skipped.
+    It took 0.3-0.7 s of each node's exit here, and the runner stops its nodes one after another."""
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
+
+
+MainT = TypeVar("MainT", bound=Callable[..., int])
+
+
+def node_main(main: MainT) -> MainT:
+    """Decorate a node's ``main(args=None) -> int``: run as a console script (``args`` None), the process
+    ends through :func:`exit_at_once` with the code ``main`` returns; called with arguments (a test, a
+    runner in the same process) it returns the code."""
+
+    @functools.wraps(main)
+    def wrapper(args=None):
+        code = main(args)
+        if args is None:
+            exit_at_once(code)
+        return code
+
+    return wrapper  # type: ignore[return-value]

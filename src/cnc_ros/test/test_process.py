@@ -155,20 +155,44 @@ def test_a_process_deaf_to_sigint_and_sigterm_has_its_stacks_in_its_log_before_i
     assert "blocked_in_teardown" in report, report
 
 
-def test_a_teardown_that_outlasts_its_bound_writes_the_stacks_of_its_threads():
+def test_a_teardown_that_outlasts_its_report_time_writes_the_stacks_of_its_threads():
     from cnc_ros.harness import NodeProcess
 
     script = (
         "import time\n"
-        "from cnc_ros.process import report_a_slow_teardown\n"
-        "report_a_slow_teardown(0.5)\n"
+        "from cnc_ros.process import bound_the_teardown\n"
+        "bound_the_teardown(0.5, 30.0)\n"
         "def destroy_node():\n"
         "    time.sleep(1.5)\n"
         "destroy_node()\n"
-        "report_a_slow_teardown(0.5)\n"  # re-armed, then the process exits before it: no second report
+        "bound_the_teardown(0.5, 30.0)\n"  # re-armed, then the process exits before it: no second report
     )
     proc = NodeProcess([sys.executable, "-c", script], DOMAIN_ID, name="slow")
     assert proc.wait(timeout=30) == 0
     report = proc.stack_report()
     assert report.startswith("Timeout (0:00:00.500000)!") and "in destroy_node" in report, proc.output()
     assert report.count("Timeout (") == 1
+
+
+def test_a_teardown_past_its_deadline_ends_even_when_native_code_holds_the_gil():
+    from cnc_ros.harness import NodeProcess
+    from cnc_ros.process import TEARDOWN_SIGNAL
+
+    # A backtracking regular expression: seconds to hours in the C regex engine, the GIL held throughout
+    # (as the main thread of a node livelocked in FastDDS's participant deletion holds it).
+    script = (
+        "import re\n"
+        "from cnc_ros.process import bound_the_teardown\n"
+        "bound_the_teardown(0.3, 1.0)\n"
+        "def destroy_node():\n"
+        "    re.match(r'(a+)+$', 'a' * 40 + 'b')\n"
+        "destroy_node()\n"
+    )
+    proc = NodeProcess([sys.executable, "-c", script], DOMAIN_ID, name="livelocked")
+    t0 = time.monotonic()
+    returncode = proc.wait(timeout=30)
+    elapsed_s = time.monotonic() - t0
+    assert returncode == -TEARDOWN_SIGNAL, proc.output()
+    assert elapsed_s < 10.0  # 1 s, and the interpreter's start
+    report = proc.stack_report()
+    assert "in destroy_node" in report, proc.output()

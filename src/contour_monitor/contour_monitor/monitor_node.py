@@ -46,7 +46,7 @@ from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.parameters import ParameterError, declare_node_parameters
 from cnc_ros.peers import report_missing_publishers
 from cnc_ros.polled_spin import run_polled_node
-from cnc_ros.process import init_node_process
+from cnc_ros.process import init_node_process, node_main
 from cnc_ros.wire import JointStateEncoder, encode_vector3_stamped
 from contour_monitor.monitor_core import MonitorCore, TickErrors, load_toolpath
 
@@ -204,6 +204,7 @@ def _say_cost(node: MonitorNode) -> None:
         )
 
 
+@node_main
 def main(args: list[str] | None = None) -> int:
     """``monitor --ros-args ...``: spin the node, polled, until shut down."""
     init_node_process(args)

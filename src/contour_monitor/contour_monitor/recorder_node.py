@@ -47,7 +47,7 @@ from cnc_ros.contract import contract_topics, encode_recorder_progress, matching
 from cnc_ros.parameters import ParameterError, declare_node_parameters
 from cnc_ros.peers import report_missing_publishers
 from cnc_ros.polled_spin import run_polled_node, take_all
-from cnc_ros.process import init_node_process
+from cnc_ros.process import init_node_process, node_main
 from contour_monitor.log_order import LogOrder
 from contour_monitor.mcap_writer import LIVE_CHUNK_MESSAGES, LIVE_CHUNK_SIZE, Ros2McapWriter, offered_qos_yaml
 from contour_monitor.run_metadata import RUN_METADATA_NAME, run_metadata
@@ -227,6 +227,7 @@ def _finish(node: RecorderNode) -> None:
     )
 
 
+@node_main
 def main(args: list[str] | None = None) -> int:
     """``recorder --ros-args -p output:=run.mcap``: record until SIGINT/SIGTERM, then close cleanly."""
     init_node_process(args, signal_handler_options=SignalHandlerOptions.NO)

@@ -18,7 +18,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from cnc_ros.diagnostics import DiagnosticStatus
 from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet
-from cnc_ros.process import init_node_process, report_a_slow_teardown
+from cnc_ros.process import bound_the_teardown, init_node_process, node_main
 from drive_plant_sim.plant_node import EXIT_FAULT, PlantNode
 
 __all__ = ["main", "run_lockstep", "start_lifecycle"]
@@ -70,6 +70,7 @@ def run_lockstep(node: PlantNode) -> int:
             loop.dispatch(1.0)
 
 
+@node_main
 def main(args: Sequence[str] | None = None) -> int:
     """``plant --ros-args ...``: exit code 0, 2 (bad parameters, one line on stderr) or 3 (fault)."""
     init_node_process(args)
@@ -94,7 +95,7 @@ def main(args: Sequence[str] | None = None) -> int:
         if node is not None:
             if node.clock_mode == "wall" and node.book.started and not node.book.finished:
                 node.report_wall(time.perf_counter() - node._run_started)
-            report_a_slow_teardown()
+            bound_the_teardown()
             node.destroy_node()
         rclpy.try_shutdown()
     return code
