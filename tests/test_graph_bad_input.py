@@ -30,7 +30,7 @@ from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
 from cnc_ros.contract import reader_qos, topic
 from cnc_ros.harness import domain_processes
 
-from node_harness import cnc_run, wait_gone
+from node_harness import cnc_run, kill_what_is_left, wait_gone
 
 pytestmark = pytest.mark.slow
 
@@ -65,9 +65,9 @@ class Injector:
         self.tick = max(self.tick, stamp_to_tick(msg.clock.sec, msg.clock.nanosec, PERIOD_NS))
 
     def follow_reference(self) -> None:
-        """Track the newest /cnc/reference tick (depth 1: only the newest matters)."""
+        """Track the newest /cnc/reference tick."""
         self.node.create_subscription(
-            JointState, "/cnc/reference", self._on_reference, reader_qos("/cnc/reference", depth=1)
+            JointState, "/cnc/reference", self._on_reference, reader_qos("/cnc/reference")
         )
 
     def _on_reference(self, msg: JointState) -> None:
@@ -163,9 +163,11 @@ def _started(inj: Injector) -> bool:
     return inj.tick >= 0
 
 
-#: Injections wait for this tick: mid-run, not in the start-up's slow first ticks (a NaN feedback of tick
-#: 0 then met the servo still waiting for the reference of its good one).
-MID_RUN_TICK = 50
+#: Injections wait for this tick: mid-run, past the start-up, whose first ticks stand still now and then
+#: (a NaN feedback of tick 0 met a servo still waiting for the reference of its good one; one of tick 70
+#: came 0.5 s before the good one, then the whole grace), and before tick 5 000, from which the plant may
+#: hold a tick for the recorder.
+MID_RUN_TICK = 2000
 
 
 def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_the_engine(program):
@@ -192,6 +194,7 @@ def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_t
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+            kill_what_is_left(domain)
         inj.close()
     assert proc.returncode == 0, err
     summary = json.loads(out)
@@ -257,6 +260,7 @@ def test_a_tick_whose_only_command_was_rejected_stops_the_run_safely_within_2_s(
             os.kill(pid, signal.SIGCONT)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+            kill_what_is_left(domain)
         inj.close()
     assert faulted, err
     print(f"plant fault {fault_s:.3f} s after the rejected command")  # README "Reliability"

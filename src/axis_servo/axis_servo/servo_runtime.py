@@ -44,8 +44,10 @@ __all__ = [
 MAX_FEEDBACK_JUMP_TICKS = 20
 
 #: How long the expected tick waits for a good feedback after its only one was refused (s): the plant
-#: sends one feedback per tick, so none will come, and the run must stop within 2 s naming why.
-REJECTED_GRACE_S = 0.5
+#: sends one feedback per tick, so none will come, and the run must stop within 2 s naming why. As long
+#: as the plant's (:data:`drive_plant_sim.ticking.REJECTED_GRACE_S`): a good feedback can come that
+#: late after a refused copy (the lockstep stands still for 0.2-0.6 s now and then).
+REJECTED_GRACE_S = 1.0
 
 #: The namespace a servo of axis a runs in.
 _NAMESPACE = re.compile(r"/axis_([^/]+)")

@@ -13,6 +13,7 @@ Nothing here imports rclpy.
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field
 
@@ -68,6 +69,9 @@ RUN_SIGNALS = (
 #: The longest recording read into per-tick arrays (ticks; 1 h at 1 kHz): stamps beyond it are not the
 #: emulator's simulated time.
 MAX_TICKS = 3_600_000
+#: A per-tick message stamped more than this many ticks after the newest taken of its topic is a stray
+#: (the servos' and the monitor's bound: 20 ms at 1 kHz).
+MAX_TICK_JUMP = 20
 
 
 @dataclass
@@ -132,6 +136,7 @@ def _decoded_by_topic(bag: BagContents, problems: list[str]) -> dict[str, list]:
         wanted[t] = True
     factory = DecoderFactory()
     by_topic: dict[str, list] = {}
+    sequences: dict[str, list[int]] = {}
     failed: dict[str, int] = {}
     for channel, message in sorted(bag.messages, key=lambda cm: cm[1].log_time):
         if channel.topic not in wanted:
@@ -145,8 +150,58 @@ def _decoded_by_topic(bag: BagContents, problems: list[str]) -> dict[str, list]:
             failed[channel.topic] = failed.get(channel.topic, 0) + 1
             continue
         by_topic.setdefault(channel.topic, []).append(decoded)
+        sequences.setdefault(channel.topic, []).append(message.sequence)
     problems.extend(f"{t}: {n} messages could not be decoded: left out" for t, n in failed.items())
+    # The emulator's recorder writes the order of arrival on each topic as the sequence: distinct
+    # numbers put the topic's messages back in the order its readers saw them (see _ticks_taken).
+    for t, seq in sequences.items():
+        if len(set(seq)) == len(seq) and seq != sorted(seq):
+            order = sorted(range(len(seq)), key=seq.__getitem__)
+            by_topic[t] = [by_topic[t][i] for i in order]
     return by_topic
+
+
+def _usable(m, names: tuple[str, ...] | None, fields: tuple[str, ...]) -> bool:
+    """A JointState the graph's nodes would take (:mod:`cnc_ros.guard`): the joint names expected
+    (when known), one finite value per name in each of ``fields``."""
+    if names is not None and tuple(m.name) != names:
+        return False
+    width = len(names) if names is not None else len(m.name) or None
+    for f in fields:
+        values = getattr(m, f)
+        if width is not None and len(values) != width or not all(map(math.isfinite, values)):
+            return False
+    return True
+
+
+def _ticks_taken(messages, period: int, usable) -> list[tuple[int, object]]:
+    """``(tick, message)`` of the message of each tick the graph's readers took, in order of arrival.
+
+    A per-tick topic has one publisher sending its ticks in order (the plant, a servo, the
+    interpolator). A stray message (another publisher on the topic, as ``tests/test_graph_bad_input.py``
+    injects) must not stand in for the real one here either: as the nodes do, the first usable message
+    of a tick wins, and one stamped more than :data:`MAX_TICK_JUMP` after the newest taken (a far-future
+    stamp that arrived before its tick's real message) is left out. Without the recorder's order of
+    arrival (another recorder's file), log-time order stands in for it."""
+    taken: dict[int, object] = {}
+    newest = None
+    for m in messages:
+        k = _tick(m.header.stamp, period)
+        if k < 0 or k in taken or not usable(m):
+            continue
+        if newest is not None and k > newest + MAX_TICK_JUMP:
+            continue
+        taken[k] = m
+        newest = k if newest is None else max(newest, k)
+    return sorted(taken.items(), key=lambda km: km[0])
+
+
+def _common(values, default):
+    """The value most of ``values`` share (the real publisher's, beside a few strays), else ``default``."""
+    counts: dict = {}
+    for v in values:
+        counts[v] = counts.get(v, 0) + 1
+    return max(counts, key=counts.__getitem__) if counts else default
 
 
 def _no_samples(n: int, na: int, n_reference: int = 2, n_tracking: int = 2) -> dict[str, np.ndarray]:
@@ -193,16 +248,26 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
     Ts = Ts or 0.001
     period = period_ns(Ts)
     fb_msgs = by_topic.get("/drive/feedback", [])
-    axes: tuple[str, ...] = tuple(fb_msgs[0].name) if fb_msgs and fb_msgs[0].name else PATH_AXES
-    source = fb_msgs or by_topic.get("/cnc/reference", [])
-    n = max((_tick(m.header.stamp, period) for m in source), default=-1) + 1
+    axes: tuple[str, ...] = _common((tuple(m.name) for m in fb_msgs if m.name), PATH_AXES)
+    # The reference and the tracking error are of the path axes: x, y (and z on a machine with z).
+    refs, tracks = by_topic.get("/cnc/reference", []), by_topic.get("/monitor/tracking_error")
+    ref_names = _common((tuple(m.name) for m in refs), None)
+    taken = {
+        "/drive/feedback": _ticks_taken(
+            fb_msgs, period, lambda m: _usable(m, axes, ("position", "velocity"))
+        ),
+        "/drive/true_state": _ticks_taken(
+            by_topic.get("/drive/true_state", []), period, lambda m: _usable(m, axes, ("position",))
+        ),
+        "/cnc/reference": _ticks_taken(refs, period, lambda m: _usable(m, ref_names, ("position",))),
+    }
+    source = taken["/drive/feedback"] or taken["/cnc/reference"]
+    n = source[-1][0] + 1 if source else 0
     if n > MAX_TICKS:
         raise ValueError(
             f"{str(bag.path)!r}: stamps reach tick {n - 1}, past 1 h: not the emulator's sim time"
         )
-    # The reference and the tracking error are of the path axes: x, y (and z on a machine with z).
-    refs, tracks = by_topic.get("/cnc/reference"), by_topic.get("/monitor/tracking_error")
-    path_widths = (len(refs[0].position) if refs else 2, len(tracks[0].position) if tracks else 2)
+    path_widths = (len(ref_names) if ref_names else 2, len(tracks[0].position) if tracks else 2)
     rec = Recording(
         sample_period_s=Ts,
         axes=axes,
@@ -220,35 +285,35 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
         topic_types=bag.topic_types(),
         summary_counts=bag.summary_counts,
     )
-    _fill_drive(rec, by_topic, period)
+    _fill_drive(rec, by_topic, taken, period)
     _fill_monitor(rec, by_topic, period)
     return rec
 
 
-def _fill_drive(rec: Recording, by_topic: dict[str, list], period: int) -> None:
-    """The reference, the plant's and the servos' signals of ``rec`` from their messages."""
-    for m in by_topic.get("/cnc/reference", []):
-        k = _tick(m.header.stamp, period)
+def _fill_drive(rec: Recording, by_topic: dict[str, list], taken: dict[str, list], period: int) -> None:
+    """The reference, the plant's and the servos' signals of ``rec``: of each tick, the message the
+    graph's readers took (:func:`_ticks_taken`)."""
+    for k, m in taken["/cnc/reference"]:
         _put(rec.reference_mm, k, [v * 1e3 for v in m.position])
         _put(rec.reference_velocity_mm_s, k, [v * 1e3 for v in m.velocity])
-    for m in by_topic.get("/drive/feedback", []):
-        k = _tick(m.header.stamp, period)
+    for k, m in taken["/drive/feedback"]:
         _put(rec.feedback_position_mm, k, [v * 1e3 for v in m.position])
         _put(rec.feedback_velocity_rad_s, k, m.velocity)
-    for m in by_topic.get("/drive/true_state", []):
-        k = _tick(m.header.stamp, period)
+    for k, m in taken["/drive/true_state"]:
         _put(rec.true_position_mm, k, [v * 1e3 for v in m.position])
         _put(rec.true_velocity_rad_s, k, m.velocity)
         _put(rec.disturbance_torque_nm, k, m.effort)
     n = rec.ticks
     for i, a in enumerate(rec.axes):
-        for m in by_topic.get(f"/axis_{a}/command", []):
-            k = _tick(m.header.stamp, period)
-            if 0 <= k < n and m.effort:
+        joint = (a,)
+        commands = by_topic.get(f"/axis_{a}/command", [])
+        for k, m in _ticks_taken(commands, period, lambda m, j=joint: _usable(m, j, ("effort",))):
+            if k < n:
                 rec.command_v[k, i] = float(m.effort[0])
-        for m in by_topic.get(f"/axis_{a}/estimate", []):
-            k = _tick(m.header.stamp, period)
-            if 0 <= k < n and m.position and m.velocity and m.effort:
+        estimates = by_topic.get(f"/axis_{a}/estimate", [])
+        fields = ("position", "velocity", "effort")
+        for k, m in _ticks_taken(estimates, period, lambda m, j=joint, f=fields: _usable(m, j, f)):
+            if k < n:
                 rec.estimate[k, i] = (m.position[0] * 1e3, m.velocity[0], m.effort[0])
 
 

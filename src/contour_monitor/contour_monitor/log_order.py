@@ -38,19 +38,20 @@ class LogOrder:
         The buffer is checked for what can be written at most once per this much clock time.
     """
 
-    def __init__(self, write: Callable[[str, bytes, int], None], window_ns: int, check_every_ns: int) -> None:
+    def __init__(self, write: Callable[..., None], window_ns: int, check_every_ns: int) -> None:
         self._write = write
         self.window_ns = int(window_ns)
         self._check_every_ns = int(check_every_ns)
         self._next_check_ns = 0
         self.clock_ns = 0  #: the latest /clock value (ns)
-        self._heap: list[tuple[int, int, int, str, bytes]] = []
+        self._heap: list[tuple[int, int, int, str, bytes, int | None]] = []
         self._arrival = 0
         self._written_to_ns = -1  #: every message logged before this has been written
 
-    def clock(self, t_ns: int, order: int, topic: str, data: bytes) -> None:
+    def clock(self, t_ns: int, order: int, topic: str, data: bytes, sequence: int | None = None) -> None:
         """A ``/clock`` message of value ``t_ns`` (or one of a topic published at its own tick, stamped
-        ``t_ns``): logged at it, and the clock advances to it."""
+        ``t_ns``): logged at it, and the clock advances to it. ``sequence``, when given, is written
+        with it (the recorder's order of arrival on the topic)."""
         if t_ns < 0:
             t_ns = self.clock_ns
         elif t_ns > self.clock_ns:
@@ -58,32 +59,38 @@ class LogOrder:
         if t_ns >= self._next_check_ns:
             self._next_check_ns = t_ns + self._check_every_ns
             self.flush(t_ns - self.window_ns)
-        self._push(t_ns, order, topic, data)
+        self._push(t_ns, order, topic, data, sequence)
 
-    def stamped(self, t_ns: int, order: int, topic: str, data: bytes) -> None:
+    def stamped(self, t_ns: int, order: int, topic: str, data: bytes, sequence: int | None = None) -> None:
         """A message stamped ``t_ns`` (logged at the clock if negative)."""
-        self._push(t_ns if t_ns >= 0 else self.clock_ns, order, topic, data)
+        self._push(t_ns if t_ns >= 0 else self.clock_ns, order, topic, data, sequence)
 
-    def unstamped(self, order: int, topic: str, data: bytes) -> None:
+    def unstamped(self, order: int, topic: str, data: bytes, sequence: int | None = None) -> None:
         """A message without a stamp: logged at the latest clock value."""
-        self._push(self.clock_ns, order, topic, data)
+        self._push(self.clock_ns, order, topic, data, sequence)
 
-    def _push(self, t_ns: int, order: int, topic: str, data: bytes) -> None:
+    def _push(self, t_ns: int, order: int, topic: str, data: bytes, sequence: int | None) -> None:
         if t_ns < self._written_to_ns:
             # Late (its topic lags the clock): holding it back would order nothing, only risk it.
-            self._write(topic, data, t_ns)
+            self._emit(topic, data, t_ns, sequence)
             return
         self._arrival += 1
-        heapq.heappush(self._heap, (t_ns, order, self._arrival, topic, data))
+        heapq.heappush(self._heap, (t_ns, order, self._arrival, topic, data, sequence))
+
+    def _emit(self, topic: str, data: bytes, t_ns: int, sequence: int | None) -> None:
+        if sequence is None:
+            self._write(topic, data, t_ns)
+        else:
+            self._write(topic, data, t_ns, sequence=sequence)
 
     def flush(self, up_to_ns: int | None = None) -> None:
         """Write the buffered messages logged at or before ``up_to_ns`` (all when None), in order."""
         if up_to_ns is not None:
             self._written_to_ns = max(self._written_to_ns, up_to_ns)
-        heap, write, pop = self._heap, self._write, heapq.heappop
+        heap, emit, pop = self._heap, self._emit, heapq.heappop
         while heap and (up_to_ns is None or heap[0][0] <= up_to_ns):
-            t, _, _, topic, data = pop(heap)
-            write(topic, data, t)
+            t, _, _, topic, data, sequence = pop(heap)
+            emit(topic, data, t, sequence)
 
     def __len__(self) -> int:
         """Messages buffered, not yet written."""

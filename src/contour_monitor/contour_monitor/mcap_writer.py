@@ -479,13 +479,16 @@ class Ros2McapWriter:
         serialized_cdr: bytes | bytearray | memoryview,
         log_time_ns: int,
         publish_time_ns: int | None = None,
+        sequence: int | None = None,
     ) -> None:
         """Write one CDR-serialized message on a registered ``topic``.
 
         ``log_time_ns`` is the MCAP log time (the design writes the message's header stamp / tick
-        time here); ``publish_time_ns`` defaults to it. Raises ``ValueError`` naming the topic for
-        an unknown topic, a payload that is not CDR, or a time outside ``[0, 2**64)``, and
-        ``TypeError`` for a payload that is not bytes-like; the file is unchanged then.
+        time here); ``publish_time_ns`` defaults to it; ``sequence`` to the count of the topic's
+        messages written before (the recorder gives the order of arrival instead). Raises
+        ``ValueError`` naming the topic for an unknown topic, a payload that is not CDR, or a time
+        outside ``[0, 2**64)``, and ``TypeError`` for a payload that is not bytes-like; the file is
+        unchanged then.
         """
         self._check_open()
         entry = self._topics.get(topic)
@@ -512,7 +515,7 @@ class Ros2McapWriter:
             log_time=log_time,
             data=data,
             publish_time=publish_time,
-            sequence=entry.message_count,
+            sequence=entry.message_count if sequence is None else sequence,
         )
         self._chunk_bytes += len(data) + _MESSAGE_RECORD_BYTES
         in_chunk = self._chunk_counts[entry.channel_id] = self._chunk_counts.get(entry.channel_id, 0) + 1

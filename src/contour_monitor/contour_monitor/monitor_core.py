@@ -27,7 +27,12 @@ from contour_monitor.statistics import RunningStatistics
 from contour_monitor.tracking import TrackingErrorEstimator
 from contour_monitor.windows import REST_KINDS, MetricWindows, WindowedMetrics
 
-__all__ = ["PATH_AXES", "MonitorCore", "TickErrors", "load_toolpath"]
+__all__ = ["MAX_PLANT_JUMP_TICKS", "PATH_AXES", "MonitorCore", "TickErrors", "load_toolpath"]
+
+#: A plant input stamped more than this many ticks after the newest one taken from its topic is refused:
+#: the plant publishes its ticks in order, in lockstep one after the other, on the wall clock a monitor
+#: that lost some sees a jump of a few (the servo's bound, 20 ticks: 20 ms at 1 kHz).
+MAX_PLANT_JUMP_TICKS = 20
 
 
 def load_toolpath(path: str, config) -> Toolpath:
@@ -98,6 +103,7 @@ class MonitorCore:
         self._reference: dict[int, Xy] = {}
         self._feedback: dict[int, Xy] = {}
         self._true: dict[int, Xy] = {}
+        self._newest: dict[str, int] = {}  #: plant topic -> the newest tick taken from it
         #: The next tick to process: tick 0, where every run starts, then each one after the other.
         self.next_tick: int = FIRST_TICK
         self.processed = 0  #: ticks processed
@@ -138,19 +144,31 @@ class MonitorCore:
         self.final_published = False
 
     # -- inputs ---------------------------------------------------------------------------------------
-    def stamp_problem(self, k: int) -> str | None:
-        """Why an input of tick ``k`` is refused (its tick is processed, or before the run's first), or
-        None. A later message of a tick still waiting replaces the earlier one."""
+    def stamp_problem(
+        self, k: int, store: Mapping[int, Xy] | None = None, newest: int | None = None
+    ) -> str | None:
+        """Why an input of tick ``k`` is refused, or None: its tick is processed, before the run's first,
+        already held in ``store`` (the first message of a tick wins: its producer sends one, and a
+        stray copy must not replace it), or, on a plant topic whose ``newest`` tick is known, more than
+        :data:`MAX_PLANT_JUMP_TICKS` after it (the plant sends its ticks in order; a far-future stamp
+        taken would stand in for the real message when it comes)."""
         if k < FIRST_TICK:
             return f"tick {k}, before the run's first tick {FIRST_TICK}"
         if k < self.next_tick:
             return f"tick {k} again (processed up to {self.next_tick - 1})"
+        if store is not None and k in store:
+            return f"tick {k} again (one is held)"
+        if newest is not None and k > max(newest, self.next_tick - 1) + MAX_PLANT_JUMP_TICKS:
+            return f"tick {k} from the future (newest {max(newest, self.next_tick - 1)})"
         return None
 
-    def _add(self, store: dict[int, Xy], k: int, xy_mm: Xy) -> str | None:
-        problem = self.stamp_problem(k)
+    def _add(self, store: dict[int, Xy], k: int, xy_mm: Xy, plant: str | None = None) -> str | None:
+        newest = None if plant is None else self._newest.get(plant, FIRST_TICK - 1)
+        problem = self.stamp_problem(k, store, newest)
         if problem is None:
             store[k] = xy_mm
+            if plant is not None and k > newest:
+                self._newest[plant] = k
         return problem
 
     def add_reference(self, k: int, xy_mm: Xy) -> str | None:
@@ -159,11 +177,11 @@ class MonitorCore:
 
     def add_feedback(self, k: int, xy_mm: Xy) -> str | None:
         """The encoder position of tick ``k``; why it is refused, or None."""
-        return self._add(self._feedback, k, xy_mm)
+        return self._add(self._feedback, k, xy_mm, "feedback")
 
     def add_true_state(self, k: int, xy_mm: Xy) -> str | None:
         """The true position of tick ``k``; why it is refused, or None."""
-        return self._add(self._true, k, xy_mm)
+        return self._add(self._true, k, xy_mm, "true_state")
 
     def process(self) -> list[TickErrors]:
         """The errors of every tick now complete, in tick order (consumed).

@@ -15,7 +15,7 @@ import cnc_core.config as config_mod
 from cnc_interpolator.build import interpolator_settings
 from cnc_interpolator.interpolator import Interpolator
 from cnc_interpolator.toolpath import Line, Toolpath
-from cnc_ros.canonical import CdrCanonicalizer
+from cnc_ros.canonical import CdrCanonicalizer, stamp_ns
 from contour_monitor.analysis import metrics_from_arrays, read_recording, recording_metrics
 from contour_monitor.mcap_writer import Ros2McapWriter
 from contour_monitor.metrics import error_report
@@ -278,3 +278,37 @@ def test_recording_metrics_needs_motion_ticks(tmp_path):
         w.add_topic("/drive/feedback", "sensor_msgs/msg/JointState")
     with pytest.raises(ValueError, match="motion ticks unknown"):
         recording_metrics(path, None, 0)
+
+
+def test_a_stray_message_on_a_per_tick_topic_does_not_stand_in_for_the_real_one(tmp_path):
+    """The recorder's file order is by tick; its sequence, the order of arrival. Strays of another
+    publisher on /drive/feedback (far future, past, NaN, wrong names) are left out as the nodes leave
+    them out: the analysis reads the plant's value of every tick."""
+    from contour_monitor.log_order import LogOrder
+
+    canon = CdrCanonicalizer(JointState)
+    serialize = rclpy_serialization.serialize_message
+
+    def feedback(k, position_m, names=("x", "y")):
+        msg = JointState(name=list(names), position=[position_m] * len(names), velocity=[0.0] * len(names))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+        return canon.canonical(serialize(msg))
+
+    real = {k: feedback(k, k * 1e-6) for k in range(100)}  # k µm
+    arrivals = [real[k] for k in range(40)]
+    arrivals += [feedback(90, 0.5)]  # stamped 50 ticks ahead: before its real message
+    arrivals += [real[k] for k in range(40, 61)]
+    arrivals += [feedback(10, 0.5), feedback(60, float("nan")), feedback(61, 0.5, ("x", "q"))]
+    arrivals += [real[k] for k in range(61, 100)]
+    path = tmp_path / "strays.mcap"
+    with Ros2McapWriter(path, compression=None) as w:
+        w.add_topic("/drive/feedback", "sensor_msgs/msg/JointState")
+        log = LogOrder(w.write, 5_000_000, 1_000_000)
+        for sequence, data in enumerate(arrivals):
+            log.stamped(stamp_ns(data), 0, "/drive/feedback", data, sequence)
+        log.flush()
+    rec = read_recording(path, 0.001)
+    assert rec.ticks == 100 and rec.axes == ("x", "y")
+    expected_mm = np.arange(100) * 1e-3
+    np.testing.assert_allclose(rec.feedback_position_mm[:, 0], expected_mm, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rec.feedback_position_mm[:, 1], expected_mm, rtol=0, atol=1e-12)

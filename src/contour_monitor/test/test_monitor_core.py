@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from cnc_interpolator.toolpath import Line, Toolpath
-from contour_monitor.monitor_core import MonitorCore
+from contour_monitor.monitor_core import MAX_PLANT_JUMP_TICKS, MonitorCore
 
 #: A straight path along +x: the contour error of (x, y), x inside the line, is -y (right of travel > 0).
 LINE = Toolpath((Line((-10.0, 0.0), (110.0, 0.0)),), name="line")
@@ -43,6 +43,12 @@ def test_ticks_are_processed_in_order_once_all_three_inputs_are_in():
     # A message of a tick already processed, or stamped before tick 0, is refused (never stored).
     assert "again" in core.add_feedback(1, (9.0, 9.0))
     assert "before the run's first tick 0" in core.add_true_state(-100, (9.0, 9.0))
+    # A stray copy of a tick held does not replace the first; a plant input far ahead is refused.
+    core.add_reference(5, (6.0, 0.0))
+    assert "again (one is held)" in core.add_reference(5, (99.0, 0.0))
+    assert core.add_reference(5 + 1000, (1.0, 0.0)) is None  # the interpolator runs ahead
+    assert "future" in core.add_feedback(1 + MAX_PLANT_JUMP_TICKS + 1, (9.0, 9.0))
+    assert "future" in core.add_true_state(1 + MAX_PLANT_JUMP_TICKS + 1, (9.0, 9.0))
     core.add_feedback(3, (4.0, 0.0))
     core.add_true_state(3, (4.0, 0.0))
     core.add_reference(3, (4.0, 0.0))

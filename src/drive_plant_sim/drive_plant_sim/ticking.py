@@ -30,8 +30,10 @@ __all__ = [
 #: How long the current tick waits for a good command of an axis whose command of that tick was refused
 #: (s). The servo sends one command per tick: when the only one was refused (NaN, wrong name, ...) nothing
 #: else will come, and the run must stop within 2 s naming it, not after the peer timeout. A good command
-#: that follows the refused one (an injected message beside a healthy servo) arrives within a tick.
-REJECTED_GRACE_S = 0.5
+#: that follows the refused one (an injected message beside a healthy servo) may still take a while: the
+#: lockstep stands still for 0.2-0.6 s now and then (a tick held for the recorder; the start-up), and a
+#: grace of 0.5 s once faulted a healthy servo whose feedback was that late (the clean-clone CI run).
+REJECTED_GRACE_S = 1.0
 
 
 def _command_topic(axis: str) -> str:
