@@ -5,7 +5,7 @@ its stdout and stderr kept under ``--keep``. While a run goes, the script watche
 processes (children of ``cnc``, read from /proc); once the plant has exited (the end of the ticks), any
 node still alive ``--dump-after`` seconds later is dumped with ``py-spy dump`` (Python and native stacks)
 into the run's folder: that is the evidence of a hang. Prints one JSON object: runs, runs with their JSON,
-runs with a forced shutdown, exit codes, dumps taken, and the median wall time.
+runs with a forced shutdown, runs with a node whose teardown hit its deadline, exit codes, dumps taken, and the median wall time.
 
     .venv/bin/python bench/shutdown_loop.py --runs 200 [--keep out/shutdown_loop]
 """
@@ -100,6 +100,7 @@ def _one_run(index: int, folder: Path, domain: int, dump_after_s: float, py_spy:
         "returncode": proc.returncode,
         "json": summary is not None,
         "forced_shutdown": (summary or {}).get("forced_shutdown") or {},
+        "teardown_cut": (summary or {}).get("teardown_cut") or [],
         "dumps": len(dumped),
         "wall_s": wall_s,
     }
@@ -125,6 +126,8 @@ def main() -> int:
         "with_json": sum(r["json"] for r in runs),
         "forced_shutdown": sum(bool(r["forced_shutdown"]) for r in runs),
         "forced_nodes": dict(collections.Counter(n for r in runs for n in r["forced_shutdown"])),
+        "teardown_cut": sum(bool(r["teardown_cut"]) for r in runs),
+        "teardown_cut_nodes": dict(collections.Counter(n for r in runs for n in r["teardown_cut"])),
         "returncodes": dict(collections.Counter(str(r["returncode"]) for r in runs)),
         "runs_with_dumps": [r["run"] for r in runs if r["dumps"]],
         "median_wall_s": statistics.median(r["wall_s"] for r in runs) if runs else None,

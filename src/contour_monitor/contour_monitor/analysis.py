@@ -164,9 +164,9 @@ def _decoded_by_topic(bag: BagContents, problems: list[str]) -> dict[str, list]:
 def _usable(m, names: tuple[str, ...] | None, fields: tuple[str, ...]) -> bool:
     """A JointState the graph's nodes would take (:mod:`cnc_ros.guard`): the joint names expected
     (when known), one finite value per name in each of ``fields``."""
-    if names is not None and tuple(m.name) != names:
+    if names and tuple(m.name) != names:
         return False
-    width = len(names) if names is not None else len(m.name) or None
+    width = len(names) if names else len(m.name) or None
     for f in fields:
         values = getattr(m, f)
         if width is not None and len(values) != width or not all(map(math.isfinite, values)):
@@ -250,17 +250,9 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
     fb_msgs = by_topic.get("/drive/feedback", [])
     axes: tuple[str, ...] = _common((tuple(m.name) for m in fb_msgs if m.name), PATH_AXES)
     # The reference and the tracking error are of the path axes: x, y (and z on a machine with z).
-    refs, tracks = by_topic.get("/cnc/reference", []), by_topic.get("/monitor/tracking_error")
-    ref_names = _common((tuple(m.name) for m in refs), None)
-    taken = {
-        "/drive/feedback": _ticks_taken(
-            fb_msgs, period, lambda m: _usable(m, axes, ("position", "velocity"))
-        ),
-        "/drive/true_state": _ticks_taken(
-            by_topic.get("/drive/true_state", []), period, lambda m: _usable(m, axes, ("position",))
-        ),
-        "/cnc/reference": _ticks_taken(refs, period, lambda m: _usable(m, ref_names, ("position",))),
-    }
+    tracks = by_topic.get("/monitor/tracking_error")
+    ref_names = _common((tuple(m.name) for m in by_topic.get("/cnc/reference", [])), None)
+    taken = _path_and_plant_ticks(by_topic, axes, ref_names, period)
     source = taken["/drive/feedback"] or taken["/cnc/reference"]
     n = source[-1][0] + 1 if source else 0
     if n > MAX_TICKS:
@@ -288,6 +280,20 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
     _fill_drive(rec, by_topic, taken, period)
     _fill_monitor(rec, by_topic, period)
     return rec
+
+
+def _path_and_plant_ticks(by_topic: dict[str, list], axes, ref_names, period: int) -> dict[str, list]:
+    """The reference's and the plant's messages the graph's readers took, by topic (:func:`_ticks_taken`)."""
+    # The position only: a recording may leave the other fields empty (the analysis reads them as given).
+    fields = dict.fromkeys(("/cnc/reference", "/drive/feedback", "/drive/true_state"), ("position",))
+    return {
+        t: _ticks_taken(
+            by_topic.get(t, []),
+            period,
+            lambda m, names=(ref_names if t == "/cnc/reference" else axes), f=f: _usable(m, names, f),
+        )
+        for t, f in fields.items()
+    }
 
 
 def _fill_drive(rec: Recording, by_topic: dict[str, list], taken: dict[str, list], period: int) -> None:

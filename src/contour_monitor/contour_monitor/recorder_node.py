@@ -171,14 +171,11 @@ class RecorderNode(Node):
             """Canonicalise one payload and hand it to the log order (per-message hot path)."""
             t0 = time.perf_counter()
             data = canonical(raw)
-            # The MCAP sequence is the order of arrival on the topic: one publisher sending in order
-            # makes it the write order, and a stray message on the topic is told apart by it.
-            sequence = ch.received
-            ch.received += 1
+            ch.received += 1  # the MCAP sequence: the order of arrival, which tells a stray apart
             if ch.stamped:
-                ch.log(stamp_ns(data), ch.order, ch.topic, data, sequence)
+                ch.log(stamp_ns(data), ch.order, ch.topic, data, ch.received - 1)
             else:
-                unstamped(ch.order, ch.topic, data, sequence)
+                unstamped(ch.order, ch.topic, data, ch.received - 1)
             self.callback_seconds += time.perf_counter() - t0
 
         return store
