@@ -32,6 +32,15 @@ def test_help_imports_no_heavy_library(tmp_path):
     assert "--path" in out and imported == []
 
 
+def test_the_top_level_help_imports_not_even_numpy():
+    # The G-code parser (and with it numpy) is imported only when a command needs it, or a refusal
+    # comes: `cnc --help` took 0.31-0.36 s with it here, 0.19-0.21 s without.
+    probe = "import sys\nfrom cnc_bringup.cli import build_parser\nbuild_parser()\n"
+    probe += "print('numpy' in sys.modules)\n"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "False"
+
+
 def test_a_warm_sim_imports_neither_python_control_nor_scipy_and_prints_the_same(tmp_path):
     argv = ["sim", "--json", "--path", "circle"]
     cold, cold_imported = _cnc(argv, tmp_path)

@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 from cnc_core.config import ConfigError, MachineConfig, apply_overrides, load_config
-from cnc_interpolator.gcode import GCodeError
 
 from .preflight import InputError, check_record_path, check_run_environment, check_seed
 
@@ -415,8 +414,12 @@ def _terminate(_signum, _frame):  # SIGTERM ends a run as Ctrl-C does: processes
     raise KeyboardInterrupt
 
 
-#: How each refusal is introduced on its one line (exit code 2).
-_ERROR_KIND = {ConfigError: "configuration error: ", GCodeError: "G-code error: ", InputError: ""}
+def _error_kinds() -> dict[type[Exception], str]:
+    """How each refusal is introduced on its one line (exit code 2). Imported only when one is raised:
+    the G-code parser brings numpy, which ``cnc --help`` has no use for (0.1 s of its 0.3 s)."""
+    from cnc_interpolator.gcode import GCodeError
+
+    return {ConfigError: "configuration error: ", GCodeError: "G-code error: ", InputError: ""}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -427,8 +430,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"cnc {args.command}: interrupted", file=sys.stderr)
         return 130
-    except (ConfigError, GCodeError, InputError) as exc:
-        print(f"cnc {args.command}: {_ERROR_KIND[type(exc)]}{exc}", file=sys.stderr)
+    except tuple(_error_kinds()) as exc:  # evaluated only when an exception comes this far
+        print(f"cnc {args.command}: {_error_kinds()[type(exc)]}{exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader of stdout went away (`cnc ... | head`): nothing is wrong
         with contextlib.suppress(OSError):
