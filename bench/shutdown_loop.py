@@ -5,7 +5,8 @@ its stdout and stderr kept under ``--keep``. While a run goes, the script watche
 processes (children of ``cnc``, read from /proc); once the plant has exited (the end of the ticks), any
 node still alive ``--dump-after`` seconds later is dumped with ``py-spy dump`` (Python and native stacks)
 into the run's folder: that is the evidence of a hang. Prints one JSON object: runs, runs with their JSON,
-runs with a forced shutdown, runs with a node whose teardown hit its deadline, exit codes, dumps taken, and the median wall time.
+runs with a forced shutdown, runs with a node whose teardown hit its deadline, exit codes, dumps taken,
+and the median wall time.
 
     .venv/bin/python bench/shutdown_loop.py --runs 200 [--keep out/shutdown_loop]
 """

@@ -26,12 +26,15 @@ import os
 import signal
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import NoReturn, TypeVar
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
 __all__ = [
+    "DDS_PROFILE",
+    "DDS_PROFILE_VARIABLE",
     "DEFAULT_DISCOVERY_RANGE",
     "PARENT_PID_VARIABLE",
     "TEARDOWN_DEADLINE_S",
@@ -46,6 +49,10 @@ __all__ = [
 
 #: The discovery range of a node whose environment does not choose one.
 DEFAULT_DISCOVERY_RANGE = "LOCALHOST"
+#: FastDDS's defaults for the emulator's nodes (a writer's heartbeat every 100 ms, not 3 s: see the file).
+DDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+#: The variable FastDDS 2.x reads its default XML profiles from.
+DDS_PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 #: The environment variable the harness puts its own pid in: the node ends when that process dies.
 PARENT_PID_VARIABLE = "CNC_PARENT_PID"
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
@@ -93,6 +100,8 @@ def init_node_process(
     die_with_parent()
     # rcl reads the variable when it initialises, from the process environment that putenv changes.
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY_RANGE)
+    # FastDDS reads its profiles when the first participant is made, after this.
+    os.environ.setdefault(DDS_PROFILE_VARIABLE, str(DDS_PROFILE))
     rclpy.init(args=args, signal_handler_options=signal_handler_options)
 
 

@@ -196,3 +196,30 @@ def test_a_teardown_past_its_deadline_ends_even_when_native_code_holds_the_gil()
     assert elapsed_s < 10.0  # 1 s, and the interpreter's start
     report = proc.stack_report()
     assert "in destroy_node" in report, proc.output()
+
+
+def test_nodes_default_to_the_shipped_dds_profile_with_a_100_ms_heartbeat_and_keep_a_users_own():
+    import xml.etree.ElementTree as ET
+
+    from cnc_ros.process import DDS_PROFILE, DDS_PROFILE_VARIABLE
+
+    ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    writer = ET.parse(DDS_PROFILE).getroot().find("d:profiles/d:data_writer", ns)
+    assert writer.get("is_default_profile") == "true"
+    period = writer.find("d:times/d:heartbeatPeriod", ns)
+    assert (period.find("d:sec", ns).text, period.find("d:nanosec", ns).text) == ("0", "100000000")
+    probe = (
+        "import os\n"
+        "from cnc_ros.process import init_node_process\n"
+        "init_node_process([])\n"
+        f"print(os.environ[{DDS_PROFILE_VARIABLE!r}])\n"
+    )
+    for given, expected in ((None, str(DDS_PROFILE)), ("/elsewhere/profiles.xml", "/elsewhere/profiles.xml")):
+        env = {k: v for k, v in os.environ.items() if k != DDS_PROFILE_VARIABLE}
+        if given is not None:
+            env[DDS_PROFILE_VARIABLE] = given
+        env["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
+        done = subprocess.run(
+            [sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=60
+        )
+        assert done.stdout.strip() == expected, done.stderr
