@@ -22,7 +22,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from cnc_core.strategy import ControlStrategy
-from cnc_core.timebase import FIRST_TICK
+from cnc_core.timebase import FIRST_TICK, MAX_TICK_JUMP
 
 if TYPE_CHECKING:
     from axis_servo.controller import AxisController
@@ -37,11 +37,9 @@ __all__ = [
     "updated_strategy",
 ]
 
-#: A feedback stamped more than this many ticks after the expected one is refused. In lockstep the plant
-#: sends tick k+1 only after u(k), so any jump is impossible; on the wall clock a servo that lost a few
-#: feedbacks jumps by a few ticks (20 ticks: 20 ms at 1 kHz). Taken, a far-future stamp made every real
-#: feedback "already computed" and stalled the graph (a /drive/feedback 300 ticks ahead did).
-MAX_FEEDBACK_JUMP_TICKS = 20
+#: A feedback stamped more than this many ticks after the expected one is refused
+#: (:data:`cnc_core.timebase.MAX_TICK_JUMP`).
+MAX_FEEDBACK_JUMP_TICKS = MAX_TICK_JUMP
 
 #: How long the expected tick waits for a good feedback after its only one was refused (s): the plant
 #: sends one feedback per tick, so none will come, and the run must stop within 2 s naming why. As long

@@ -8,11 +8,18 @@ recorder and the in-process engine share.
 
 from __future__ import annotations
 
-__all__ = ["FIRST_TICK", "period_ns", "stamp_to_tick", "tick_to_stamp"]
+__all__ = ["FIRST_TICK", "MAX_TICK_JUMP", "period_ns", "stamp_to_tick", "tick_to_stamp"]
 
 #: The tick every run starts at: the plant's first ``/clock`` and the first sample of every per-tick topic.
 #: A message stamped before it is never part of a run.
 FIRST_TICK = 0
+#: A per-tick message stamped more than this many ticks after the newest one its reader expects or took
+#: of the topic is a stray. Each per-tick topic has one publisher sending its ticks in order: in lockstep
+#: the plant sends tick k+1 only after u(k), so no jump at all; on the wall clock a reader that lost a few
+#: messages jumps by a few (20 ticks: 20 ms at 1 kHz). Taken, a far-future stamp stood in for the real
+#: message when it came (a /drive/feedback 300 ticks ahead made every real one "already computed" and
+#: stalled the graph). The servos, the monitor and the analysis of a recording all apply it.
+MAX_TICK_JUMP = 20
 
 
 def period_ns(sample_period_s: float) -> int:

@@ -21,7 +21,7 @@ import numpy as np
 from mcap_ros2.decoder import DecoderFactory
 
 from cnc_core.plan import PATH_AXES, PATH_AXES_XYZ
-from cnc_core.timebase import period_ns, stamp_to_tick
+from cnc_core.timebase import MAX_TICK_JUMP, period_ns, stamp_to_tick
 from cnc_interpolator.toolpath import Toolpath
 from contour_monitor.bag_reader import BagContents, mcap_file_of, read_bag
 from contour_monitor.contour3d import contour_estimator
@@ -69,9 +69,6 @@ RUN_SIGNALS = (
 #: The longest recording read into per-tick arrays (ticks; 1 h at 1 kHz): stamps beyond it are not the
 #: emulator's simulated time.
 MAX_TICKS = 3_600_000
-#: A per-tick message stamped more than this many ticks after the newest taken of its topic is a stray
-#: (the servos' and the monitor's bound: 20 ms at 1 kHz).
-MAX_TICK_JUMP = 20
 
 
 @dataclass
@@ -180,9 +177,9 @@ def _ticks_taken(messages, period: int, usable) -> list[tuple[int, object]]:
     A per-tick topic has one publisher sending its ticks in order (the plant, a servo, the
     interpolator). A stray message (another publisher on the topic, as ``tests/test_graph_bad_input.py``
     injects) must not stand in for the real one here either: as the nodes do, the first usable message
-    of a tick wins, and one stamped more than :data:`MAX_TICK_JUMP` after the newest taken (a far-future
-    stamp that arrived before its tick's real message) is left out. Without the recorder's order of
-    arrival (another recorder's file), log-time order stands in for it."""
+    of a tick wins, and one stamped more than :data:`cnc_core.timebase.MAX_TICK_JUMP` after the newest
+    taken (a far-future stamp that arrived before its tick's real message) is left out. Without the
+    recorder's order of arrival (another recorder's file), log-time order stands in for it."""
     taken: dict[int, object] = {}
     newest = None
     for m in messages:

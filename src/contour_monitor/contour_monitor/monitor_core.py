@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from cnc_core.plan import PATH_AXES, PATH_AXES_XYZ
-from cnc_core.timebase import FIRST_TICK
+from cnc_core.timebase import FIRST_TICK, MAX_TICK_JUMP
 from cnc_interpolator.gcode import load_gcode, machine_options
 from cnc_interpolator.toolpath import PAPER_PATHS, Toolpath
 from contour_monitor.contour3d import contour_estimator
@@ -29,10 +29,9 @@ from contour_monitor.windows import REST_KINDS, MetricWindows, WindowedMetrics
 
 __all__ = ["MAX_PLANT_JUMP_TICKS", "PATH_AXES", "MonitorCore", "TickErrors", "load_toolpath"]
 
-#: A plant input stamped more than this many ticks after the newest one taken from its topic is refused:
-#: the plant publishes its ticks in order, in lockstep one after the other, on the wall clock a monitor
-#: that lost some sees a jump of a few (the servo's bound, 20 ticks: 20 ms at 1 kHz).
-MAX_PLANT_JUMP_TICKS = 20
+#: A plant input stamped more than this many ticks after the newest one taken from its topic is refused
+#: (:data:`cnc_core.timebase.MAX_TICK_JUMP`).
+MAX_PLANT_JUMP_TICKS = MAX_TICK_JUMP
 
 
 def load_toolpath(path: str, config) -> Toolpath:
@@ -158,8 +157,8 @@ class MonitorCore:
             return f"tick {k} again (processed up to {self.next_tick - 1})"
         if store is not None and k in store:
             return f"tick {k} again (one is held)"
-        if newest is not None and k > max(newest, self.next_tick - 1) + MAX_PLANT_JUMP_TICKS:
-            return f"tick {k} from the future (newest {max(newest, self.next_tick - 1)})"
+        if newest is not None and k > (newest := max(newest, self.next_tick - 1)) + MAX_PLANT_JUMP_TICKS:
+            return f"tick {k} from the future (newest {newest})"
         return None
 
     def _add(self, store: dict[int, Xy], k: int, xy_mm: Xy, plant: str | None = None) -> str | None:
