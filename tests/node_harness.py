@@ -23,9 +23,8 @@ from pathlib import Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from cnc_ros.contract import decode_recorder_progress, topic
+from cnc_ros.contract import read_recorder_progress, topic
 from cnc_ros.harness import NodeGraph, domain_processes
-from cnc_ros.wire import decode_string
 
 #: The ROS domain ids of the node tests; the other graph tests take theirs outside this block.
 NODE_TEST_DOMAINS = range(60, 80)
@@ -103,7 +102,7 @@ class Witness:
             self.latest_tick = max(self.latest_tick, round((sec * 1_000_000_000 + nanosec) / 1_000_000))
 
     def _on_progress(self, data: bytes) -> None:
-        self.recorder_counts = decode_recorder_progress(decode_string(data)).counts
+        self.recorder_counts = read_recorder_progress(data).counts
         armed = self.kill_when
         if armed is not None and self.recorder_counts.get("/drive/feedback", 0) >= armed[1]:
             os.kill(armed[0], signal.SIGKILL)

@@ -32,10 +32,9 @@ from axis_servo.following_error import first_trip
 from cnc_core.config import MachineConfig
 from cnc_core.parameters import RUN_PARAMETERS
 from cnc_interpolator.lookahead import last_tick_allowed
-from cnc_ros.contract import axis_topic, contract_topics, decode_recorder_progress
+from cnc_ros.contract import axis_topic, contract_topics, read_recorder_progress
 from cnc_ros.harness import NodeProcess, find_executable, stop_processes
 from cnc_ros.process import TEARDOWN_DEADLINE_S, TEARDOWN_SIGNAL
-from cnc_ros.wire import decode_string
 
 from .engine import prepare_run
 from .node_parameters import RunOptions, servo_namespace, write_parameter_file
@@ -640,9 +639,8 @@ class RunProgress:
         return [t for t in topics if self.recorder_publishers.get(t, 0) < 1]
 
     def _on_progress(self, data: bytes) -> None:
-        # Serialized, as the plant takes it: a String rclpy cannot convert raises out of the take.
         with contextlib.suppress(ValueError):  # not the recorder's: the last good report stands
-            progress = decode_recorder_progress(decode_string(data))
+            progress = read_recorder_progress(data)
             self.recorded, self.recorder_publishers = progress.counts, progress.publishers
 
     def _on_diagnostics(self, msg) -> None:

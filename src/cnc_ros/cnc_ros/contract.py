@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from cnc_ros.wire import decode_string
+
 __all__ = [
     "BACKGROUND_READER_DEPTH",
     "CONTRACT",
@@ -31,6 +33,7 @@ __all__ = [
     "axis_topic",
     "contract_topics",
     "decode_recorder_progress",
+    "read_recorder_progress",
     "encode_recorder_progress",
     "matching_reader_qos",
     "reader_qos",
@@ -242,3 +245,10 @@ def decode_recorder_progress(text: str) -> RecorderProgress:
             raise ValueError(f"not the recorder's progress: {key!r} is not a map of topic names to counts")
         maps.append(value)
     return RecorderProgress(*maps)
+
+
+def read_recorder_progress(data: bytes) -> RecorderProgress:
+    """A serialized ``/recorder/progress`` (std_msgs/String) read back, as its readers take it: raw, so
+    that a String rclpy cannot convert (not UTF-8: seen once, the take then raising ``RuntimeError`` out
+    of rclpy and ending the plant) is a ``ValueError`` like any other malformed report."""
+    return decode_recorder_progress(decode_string(data))

@@ -37,3 +37,18 @@ def test_anything_else_is_refused_naming_what_is_wrong(text, names):
     with pytest.raises(ValueError, match="not the recorder's progress") as refused:
         decode_recorder_progress(text)
     assert names in str(refused.value)
+
+
+def test_a_serialized_progress_reads_back_and_one_that_is_not_utf8_is_a_value_error():
+    import rclpy.serialization as rclpy_serialization
+    from std_msgs.msg import String
+
+    from cnc_ros.contract import read_recorder_progress
+
+    text = encode_recorder_progress({"/clock": 7}, {"/clock": 1})
+    data = rclpy_serialization.serialize_message(String(data=text))
+    assert read_recorder_progress(data) == decode_recorder_progress(text)
+    bad = bytearray(data)
+    bad[8] = 0xFF  # the first character of the text: no UTF-8 sequence starts with it
+    with pytest.raises(ValueError):
+        read_recorder_progress(bytes(bad))

@@ -22,11 +22,11 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from cnc_core.timebase import period_ns, tick_to_stamp
-from cnc_ros.contract import axis_topic, contract_topics, decode_recorder_progress, reader_qos, topic
+from cnc_ros.contract import axis_topic, contract_topics, read_recorder_progress, reader_qos, topic
 from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_array
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.parameters import declare_node_parameters
-from cnc_ros.wire import JointStateEncoder, decode_string, encode_clock
+from cnc_ros.wire import JointStateEncoder, encode_clock
 from drive_plant_sim.build import configured_drive_plant, initial_positions_mm
 from drive_plant_sim.enable import SERVICES
 from drive_plant_sim.lifecycle import PlantLifecycle
@@ -204,10 +204,8 @@ class PlantNode(LifecycleNode):
             self._advance()
 
     def _on_recorder_progress(self, data: bytes) -> None:
-        # Serialized, decoded here: a String that is not UTF-8 (seen once after a run, the take then
-        # raising RuntimeError out of rclpy and ending the plant) is refused as any malformed input.
         try:
-            progress = decode_recorder_progress(decode_string(data))
+            progress = read_recorder_progress(data)
         except ValueError as exc:
             self.rejected.reject("/recorder/progress", "malformed", str(exc))
             return
