@@ -161,8 +161,6 @@ class GraphRunner:
         self.processes: list[NodeProcess] = []
         self._moments: dict[str, float] = {}
         self.cpu_us_per_tick: dict[str, float] = {}
-        #: The nodes whose teardown hit its deadline (:func:`cnc_ros.process.bound_the_teardown`).
-        self.teardown_cut: list[str] = []
 
     def _start(self, name: str, kind: str, args: list[str], workdir: Path) -> None:
         package, exe = EXECUTABLES[kind]
@@ -261,10 +259,10 @@ class GraphRunner:
             if watcher is not None:
                 watcher.destroy()
             rclpy.shutdown(context=context)
-        forced = self._check_exits()
+        forced, teardown_cut = self._check_exits()
         summary = self._report(recording, wall_s, diagnostics)
         summary["forced_shutdown"] = forced
-        summary["teardown_cut"] = self.teardown_cut
+        summary["teardown_cut"] = teardown_cut
         # Seen through the recorder's 5 Hz progress: each figure is late by up to 0.2 s.
         at = self._moments
         summary["startup_s"] = at.get("first_tick", at["last_tick"]) - at["launch"]
@@ -357,13 +355,14 @@ class GraphRunner:
                     node = next(p for p in self.processes if p.name == "plant")
                     raise GraphError(f"the plant refused its lifecycle transition {label}:\n{node.tail()}")
 
-    def _check_exits(self) -> dict[str, str]:
-        """Raise for a node that failed; return the nodes that ignored SIGINT after the run.
+    def _check_exits(self) -> tuple[dict[str, str], list[str]]:
+        """Raise for a node that failed; return the nodes that ignored SIGINT after the run (with the
+        signal that ended each) and those whose teardown its own deadline cut short.
 
         A node that had to be terminated or killed after the run did not fail it: everything it sent is
-        in the recording (checked by the report). Nor did one whose teardown its own deadline cut short
-        (:attr:`teardown_cut`): FastDDS's participant deletion can livelock, the cause of the servos
-        once seen deaf to SIGINT here. Both are reported, not hidden.
+        in the recording (checked by the report). Nor did one whose teardown was cut
+        (:func:`cnc_ros.process.bound_the_teardown`): FastDDS's participant deletion can livelock, the
+        cause of the servos once seen deaf to SIGINT here. Both are reported, not hidden.
         """
         forced = {p.name: p.ended_by for p in self.processes if p.ended_by in ("SIGTERM", "SIGKILL")}
         cut = [p for p in self.processes if p.returncode == -TEARDOWN_SIGNAL and p.name not in forced]
@@ -383,7 +382,6 @@ class GraphRunner:
                 file=sys.stderr,
             )
             print(p.stack_report(), file=sys.stderr)
-        self.teardown_cut = sorted(p.name for p in cut)
         for p in self.processes:
             if p.name in forced:
                 print(
@@ -391,7 +389,7 @@ class GraphRunner:
                     file=sys.stderr,
                 )
                 print(p.stack_report(), file=sys.stderr)
-        return forced
+        return forced, sorted(p.name for p in cut)
 
     def _raise_if_a_node_exited(self) -> None:
         for p in self.processes:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -195,10 +196,8 @@ def _ticks_taken(messages, period: int, usable) -> list[tuple[int, object]]:
 
 def _common(values, default):
     """The value most of ``values`` share (the real publisher's, beside a few strays), else ``default``."""
-    counts: dict = {}
-    for v in values:
-        counts[v] = counts.get(v, 0) + 1
-    return max(counts, key=counts.__getitem__) if counts else default
+    found = Counter(values).most_common(1)
+    return found[0][0] if found else default
 
 
 def _no_samples(n: int, na: int, n_reference: int = 2, n_tracking: int = 2) -> dict[str, np.ndarray]:
