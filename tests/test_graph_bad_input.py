@@ -4,7 +4,7 @@ A test publisher in this process, on the graph's ROS_DOMAIN_ID, follows ``/clock
 input topic of the nodes (``/axis_x/command`` of the plant; ``/drive/feedback`` and ``/cnc/reference`` of
 the servos and the monitor; ``/drive/true_state`` of the monitor; ``/clock`` of the interpolator) a NaN, a
 wrong-length, a wrong-name message stamped at the current tick and a good-looking one stamped 100 ticks in
-the past and 300 in the future. Each node refuses them (cnc_ros.guard) and reports the counts on
+the past and 3 000 in the future. Each node refuses them (cnc_ros.guard) and reports the counts on
 /diagnostics; the good message of each tick still comes, so the run completes with the engine's
 metrics. When the only command of a tick is the bad one (a servo killed right after a NaN command of
 its own: a stopped servo), the plant faults within 2 s naming it, with the amplifiers disabled, and
@@ -65,9 +65,10 @@ class Injector:
         self.tick = max(self.tick, stamp_to_tick(msg.clock.sec, msg.clock.nanosec, PERIOD_NS))
 
     def follow_reference(self) -> None:
-        """Track the newest /cnc/reference tick."""
+        """Track the newest /cnc/reference tick (depth 1: only the newest matters, and 10 000 taken here
+        one by one outlasted the run)."""
         self.node.create_subscription(
-            JointState, "/cnc/reference", self._on_reference, reader_qos("/cnc/reference")
+            JointState, "/cnc/reference", self._on_reference, reader_qos("/cnc/reference", depth=1)
         )
 
     def _on_reference(self, msg: JointState) -> None:
@@ -142,7 +143,10 @@ def _inject_everywhere(inj: Injector) -> int:
     for name, names, position, velocity, effort in bad_joint_states:
         inj.joint_state(name, k, names, position, velocity, effort)
     # Good-looking messages stamped out of order: the past and the future.
-    for tick in (k - 100, k + 300):
+    # The future far enough ahead to stay the future: the lockstep runs up to 3 ticks a millisecond, and
+    # by the time a copy stamped k + 300 arrived, the plant had once come within 20 ticks of it (a stray
+    # that near is taken as the real message would be: README "Reliability").
+    for tick in (k - 100, k + FUTURE_TICKS):
         inj.joint_state("/axis_x/command", tick, ["x"], (), (), (0.5,))
         inj.joint_state("/drive/feedback", tick, ["x", "y"], (0.01, 0.01), (1.0, 1.0))
         inj.joint_state("/cnc/reference", max(tick, 0) - 50, ["x", "y"], (0.02, 0.02), (0.0, 0.0))
@@ -168,6 +172,8 @@ def _started(inj: Injector) -> bool:
 #: came 0.5 s before the good one, then the whole grace), and before tick 5 000, from which the plant may
 #: hold a tick for the recorder.
 MID_RUN_TICK = 2000
+#: How far ahead of the tick it read the injector stamps its future copies.
+FUTURE_TICKS = 3000
 
 
 def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_the_engine(program):
@@ -181,13 +187,13 @@ def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_t
     try:
         assert inj.spin_until(lambda: _started(inj), 120.0), "the graph did not start"
         assert all(p.get_subscription_count() > 0 for p in inj.pubs.values())
-        # The future reference (k + 250) must meet the interpolator's own, already there, to be refused
-        # as "again": a reference the interpolator has not sent yet would be taken (the first wins).
+        # The future reference (k + FUTURE_TICKS - 50) must meet the interpolator's own, already there, to
+        # be refused as "again": a reference the interpolator has not sent yet would be taken (first wins).
         assert inj.spin_until(
-            lambda: inj.tick >= MID_RUN_TICK and inj.reference_tick >= inj.tick + 1000, 60.0
+            lambda: inj.tick >= MID_RUN_TICK and inj.reference_tick >= inj.tick + FUTURE_TICKS + 500, 60.0
         ), (inj.tick, inj.reference_tick)
         inj.spin_until(lambda: False, 0.2)  # the servos and the monitor have those references too
-        assert inj.reference_tick >= inj.tick + 500, (inj.tick, inj.reference_tick)
+        assert inj.reference_tick >= inj.tick + FUTURE_TICKS, (inj.tick, inj.reference_tick)
         to_plant = _inject_everywhere(inj)
         out, err = proc.communicate(timeout=120)
         inj.spin_until(lambda: False, 0.5)  # the last /diagnostics
