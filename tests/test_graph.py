@@ -185,6 +185,10 @@ def test_cnc_run_json_and_no_process_left(tmp_path):
     assert summary["startup_s"] + summary["wall_s"] + summary["shutdown_s"] < elapsed_s + 0.4
     assert summary["forced_shutdown"] == {}, err
     assert summary["teardown_cut"] == [], err
+    # Every node stopped, one at a time, the plant first and the recorder last, within the shutdown.
+    stops = summary["node_stop_s"]
+    assert list(stops)[0] == "plant" and list(stops)[-1] == "recorder" and len(stops) == 6
+    assert 0 < sum(stops.values()) < summary["shutdown_s"] + 0.2
     assert "tick_period" not in summary  # a lockstep run has no wall-clock periods
     assert (tmp_path / "d.mcap").is_file()
     assert wait_gone(domain) == []

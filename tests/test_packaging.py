@@ -79,3 +79,19 @@ def test_colcon_build_installs_every_executable_where_ros2_run_looks(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert '"kalman_gain"' in r.stdout
+
+
+def test_every_node_executable_ends_through_exit_at_once():
+    """Each node's console script skips the interpreter's finalization (``cnc_ros.process.node_main``):
+    the runner stops its nodes one after another, and a node without it took 150 ms more to exit."""
+    from importlib.metadata import entry_points
+
+    from cnc_bringup.graph import EXECUTABLES
+    from cnc_ros.process import node_main
+
+    wrapper_code = node_main(lambda args=None: 0).__code__
+    scripts = {ep.name: ep for ep in entry_points(group="console_scripts")}
+    for package, exe in EXECUTABLES.values():
+        main = scripts[exe].load()
+        assert scripts[exe].module.split(".")[0] == package
+        assert main.__code__ is wrapper_code, f"{package}'s {exe} main is not decorated with @node_main"

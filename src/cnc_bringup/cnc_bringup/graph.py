@@ -137,6 +137,8 @@ class GraphRunner:
     QUIET_S = 0.6
     #: Seconds each group of processes gets to exit after SIGINT.
     GRACE_S = 10.0
+    #: A failed run's error says how long each node took to stop when all of them took longer.
+    SLOW_STOP_S = 1.0
 
     def __init__(
         self,
@@ -204,7 +206,7 @@ class GraphRunner:
             run = self._run(workdir)
         except GraphError as exc:
             recorded = "" if there_before else self._what_was_recorded()
-            raise GraphError(f"{exc}\n{recorded}(node logs kept in {workdir})") from exc
+            raise GraphError(f"{exc}\n{recorded}{self._slow_stop()}(node logs kept in {workdir})") from exc
         except KeyboardInterrupt:  # Ctrl-C: stopped on purpose, nothing to look into
             shutil.rmtree(workdir, ignore_errors=True)
             raise
@@ -213,6 +215,19 @@ class GraphRunner:
             raise
         shutil.rmtree(workdir, ignore_errors=True)
         return run
+
+    def node_stop_s(self) -> dict[str, float]:
+        """Seconds each node took to exit after its first signal, in the order they were stopped."""
+        stopped = [p for p in self.processes if p.stop_s is not None]
+        return {p.name: round(p.stop_s, 3) for p in sorted(stopped, key=lambda p: p.signalled_at)}
+
+    def _slow_stop(self) -> str:
+        """After a failed run: a line on the graph's stop when it took longer than ``SLOW_STOP_S``."""
+        at = self._moments
+        if "stopped" not in at or at["stopped"] - at["stopping"] <= self.SLOW_STOP_S:
+            return ""
+        each = ", ".join(f"{name} {s:.2f} s" for name, s in self.node_stop_s().items())
+        return f"stopping the graph took {at['stopped'] - at['stopping']:.1f} s ({each})\n"
 
     def _what_was_recorded(self) -> str:
         """After a failed run: a line on the ``--record`` file (kept up to the fault, or never opened)."""
@@ -254,6 +269,7 @@ class GraphRunner:
                 self._interrupt_the_run(watcher)
             raise
         finally:
+            self._moments["stopping"] = time.monotonic()
             self.stop_all()
             self._moments["stopped"] = time.monotonic()
             if watcher is not None:
@@ -267,6 +283,7 @@ class GraphRunner:
         at = self._moments
         summary["startup_s"] = at.get("first_tick", at["last_tick"]) - at["launch"]
         summary["shutdown_s"] = at["stopped"] - at["last_tick"]  # the drain and the nodes' exits
+        summary["node_stop_s"] = self.node_stop_s()
         return GraphRun(summary, None if self.record is None else recording)
 
     def _start_graph(self, watcher: _ProgressWatcher, ros: list[str], workdir: Path) -> None:

@@ -51,7 +51,7 @@ from cnc_interpolator.lookahead import Program, ReferenceStream
 from cnc_ros.contract import reader_qos, topic
 from cnc_ros.parameters import ParameterError, accept_updates, declare_node_parameters
 from cnc_ros.polled_spin import run_polled_node
-from cnc_ros.process import init_node_process
+from cnc_ros.process import init_node_process, node_main
 from cnc_ros.wire import JointStateEncoder, WireFormatError, decode_clock
 
 __all__ = ["InterpolatorNode", "main"]
@@ -181,6 +181,7 @@ def _start() -> InterpolatorNode:
         raise _ProgramError(f"cannot load the program: {exc}") from None
 
 
+@node_main
 def main(args: list[str] | None = None) -> int:
     """``interpolator --ros-args ...``: the node, polled (:func:`~cnc_ros.polled_spin.run_polled_node`)."""
     init_node_process(args)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import select
 import shutil
 import signal
 import subprocess
@@ -118,6 +119,9 @@ class NodeProcess:
         self.log_path = log_path
         #: The last signal sent while the process ran (None: it exited by itself, or still runs).
         self.ended_by: str | None = None
+        #: Monotonic seconds of the first signal sent while it ran, and of the exit seen by this object.
+        self.signalled_at: float | None = None
+        self.exit_seen_at: float | None = None
         # A file, never a pipe: a pipe nobody reads blocks a chatty node once 64 KiB are unread.
         self._out = open(log_path, "w+b") if log_path is not None else tempfile.TemporaryFile()  # noqa: SIM115
         self._output: str | None = None
@@ -157,11 +161,19 @@ class NodeProcess:
         """Send ``sig`` to the process group, if the process still runs."""
         if self.p.poll() is None:
             self.ended_by = signal.Signals(sig).name
+            if self.signalled_at is None:
+                self.signalled_at = time.monotonic()
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(self.p.pid, sig)
 
     def wait(self, timeout: float | None = None) -> int:
         """Wait for the exit and return its code; raises ``subprocess.TimeoutExpired`` after ``timeout``."""
+        if timeout is not None and self.p.returncode is None:
+            # Woken by the exit itself: Popen.wait polls with sleeps of up to 50 ms (16-32 ms of each
+            # node's stop here, and the runner stops six of them one after another).
+            deadline = time.monotonic() + timeout
+            _wait_readable_pidfd(self.p.pid, timeout)
+            timeout = max(0.0, deadline - time.monotonic())
         code = self.p.wait(timeout=timeout)
         self._collect()
         return code
@@ -187,6 +199,7 @@ class NodeProcess:
     def _collect(self) -> str:
         """Once it has exited: keep all it wrote and close the file."""
         if self._output is None:
+            self.exit_seen_at = time.monotonic()
             self._output = self._read()
             self._out.close()
         return self._output
@@ -212,6 +225,13 @@ class NodeProcess:
             log.write(text.encode() + dump.stdout + dump.stderr)
         return dump.returncode == 0
 
+    @property
+    def stop_s(self) -> float | None:
+        """Seconds from the first signal to the exit (None: not signalled, or not yet seen to exit)."""
+        if self.signalled_at is None or self.exit_seen_at is None:
+            return None
+        return self.exit_seen_at - self.signalled_at
+
     def stack_report(self) -> str:
         """Its output from the first stack report on (faulthandler's report of a slow teardown, armed
         by :func:`cnc_ros.process.bound_the_teardown`, or the dump taken before SIGKILL); '' if none."""
@@ -222,6 +242,19 @@ class NodeProcess:
     def tail(self, lines: int = 15) -> str:
         """The last ``lines`` lines of its output."""
         return "\n".join(self.output().splitlines()[-lines:])
+
+
+def _wait_readable_pidfd(pid: int, timeout_s: float) -> None:
+    """Block until process ``pid`` has exited or ``timeout_s`` passed (Linux pidfd; returns at once
+    where there is none, or when the process is already reaped)."""
+    try:
+        fd = os.pidfd_open(pid)
+    except (AttributeError, OSError):
+        return
+    try:
+        select.select([fd], [], [], timeout_s)
+    finally:
+        os.close(fd)
 
 
 def _signal_and_wait(procs: Sequence[NodeProcess], sig: int, grace_s: float) -> None:
