@@ -254,6 +254,9 @@ class GraphRunner:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
 
+        from cnc_ros.process import use_the_shipped_dds_profile
+
+        use_the_shipped_dds_profile()
         context = rclpy.Context()
         # Python's own SIGINT handling: Ctrl-C is a KeyboardInterrupt here, and this context stays up to
         # end the run in order (_interrupt_the_run).

@@ -27,13 +27,16 @@ from rclpy.subscription import Subscription
 
 from cnc_ros.process import bound_the_teardown
 
-__all__ = ["run_polled_node", "spin_polled", "spin_ready_callbacks", "take_all", "take_queued"]
+__all__ = ["POLL_BATCH", "run_polled_node", "spin_polled", "spin_ready_callbacks", "take_all", "take_queued"]
 
 NodeT = TypeVar("NodeT", bound=Node)
 
 
-def take_queued(subscription: Subscription, deliver: Callable[[Any], None] | None = None) -> int:
-    """Take every message queued on ``subscription``, in order, and hand each to ``deliver``.
+def take_queued(
+    subscription: Subscription, deliver: Callable[[Any], None] | None = None, limit: int | None = None
+) -> int:
+    """Take every message queued on ``subscription`` (at most ``limit``), in order, and hand each to
+    ``deliver``.
 
     The one take-all loop of the graph (the lockstep wait set, this polling loop and the recorder's
     drain all take through it): rclpy's executor takes one message per wake-up, so a node that falls
@@ -45,11 +48,13 @@ def take_queued(subscription: Subscription, deliver: Callable[[Any], None] | Non
         Any rclpy subscription; a raw one yields the serialized bytes.
     deliver
         Called with each message; the subscription's own callback when None.
+    limit
+        Take at most this many (None: until none is queued).
 
     Returns
     -------
     int
-        Number of messages taken (0 when none was queued).
+        Number of messages taken (0 when none was queued; ``limit`` when more may be).
     """
     handle = subscription.handle
     if deliver is None:
@@ -58,17 +63,24 @@ def take_queued(subscription: Subscription, deliver: Callable[[Any], None] | Non
     taken = 0
     with handle:  # held for the whole batch: one acquire per batch, not per message
         take = handle.take_message
-        while True:
+        while limit is None or taken < limit:
             item = take(msg_type, raw)
             if item is None:
                 return taken
             deliver(item[0])
             taken += 1
+    return taken
 
 
-def take_all(node: Node) -> int:
-    """Take every queued message of every subscription of ``node`` into its callback; return the count."""
-    return sum(take_queued(sub) for sub in list(node.subscriptions))
+def take_all(node: Node, limit: int | None = None) -> int:
+    """Take every queued message (at most ``limit`` of each subscription) of every subscription of
+    ``node`` into its callback; return the count."""
+    return sum(take_queued(sub, limit=limit) for sub in list(node.subscriptions))
+
+
+#: Messages :func:`spin_polled` takes of one subscription before it looks again whether to stop: a
+#: monitor far behind held a backlog of thousands of ticks and took 1.65 s to stop on SIGINT.
+POLL_BATCH = 200
 
 
 def spin_ready_callbacks(executor: Executor, context, callbacks: int) -> bool:
@@ -109,7 +121,8 @@ def spin_polled(
     gc.freeze()
     next_wake = next_executor = time.monotonic()
     while not stop() and rclpy.ok(context=context):
-        take_all(node)
+        taken = [take_queued(sub, limit=POLL_BATCH) for sub in list(node.subscriptions)]
+        behind = POLL_BATCH in taken  # more may be queued: take it without a sleep
         now = time.monotonic()
         if now >= next_executor:
             if not spin_ready_callbacks(executor, context, executor_callbacks):
@@ -117,7 +130,9 @@ def spin_polled(
             next_executor = now + executor_period_s
         next_wake += period_s
         delay = next_wake - time.monotonic()
-        if delay > 0.0:
+        if behind:
+            next_wake = time.monotonic()
+        elif delay > 0.0:
             time.sleep(delay)
         else:
             next_wake = time.monotonic()  # behind: do not try to catch up with a burst of empty polls

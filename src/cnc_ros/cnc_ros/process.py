@@ -45,6 +45,7 @@ __all__ = [
     "exit_at_once",
     "init_node_process",
     "node_main",
+    "use_the_shipped_dds_profile",
 ]
 
 #: The discovery range of a node whose environment does not choose one.
@@ -100,9 +101,18 @@ def init_node_process(
     die_with_parent()
     # rcl reads the variable when it initialises, from the process environment that putenv changes.
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY_RANGE)
-    # FastDDS reads its profiles when the first participant is made, after this.
-    os.environ.setdefault(DDS_PROFILE_VARIABLE, str(DDS_PROFILE))
+    use_the_shipped_dds_profile()
     rclpy.init(args=args, signal_handler_options=signal_handler_options)
+
+
+def use_the_shipped_dds_profile() -> None:
+    """Point FastDDS at :data:`DDS_PROFILE` unless the environment names a profile file of its own.
+
+    Every participant of a graph should use it (the nodes, and the runner's own: its announcements
+    match the recorder's and the plant's too). FastDDS reads the file when the process makes its first
+    participant, so call this before that.
+    """
+    os.environ.setdefault(DDS_PROFILE_VARIABLE, str(DDS_PROFILE))
 
 
 def bound_the_teardown(report_s: float = TEARDOWN_REPORT_S, deadline_s: float = TEARDOWN_DEADLINE_S) -> None:

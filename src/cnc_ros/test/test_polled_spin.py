@@ -12,7 +12,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int64
 from std_srvs.srv import Trigger
 
-from cnc_ros.polled_spin import spin_polled, take_all, take_queued
+from cnc_ros.polled_spin import POLL_BATCH, spin_polled, take_all, take_queued
 
 DOMAIN_ID = 64  # this package's node tests use 60-79
 
@@ -83,6 +83,56 @@ def test_take_queued_hands_each_message_to_the_given_function_instead_of_the_cal
     assert by_callback == []
     assert [int.from_bytes(b[4:12], "little", signed=True) for b in delivered] == [7 * i for i in range(50)]
     assert take_queued(sub, delivered.append) == 0
+    node.destroy_node()
+    talker.destroy_node()
+
+
+def test_take_queued_takes_at_most_its_limit_and_leaves_the_rest_queued(context):
+    node = rclpy.create_node("polled", context=context)
+    talker = rclpy.create_node("talker", context=context)
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    got = []
+    sub = node.create_subscription(Int64, "d", lambda m: got.append(m.data), qos)
+    pub = talker.create_publisher(Int64, "d", qos)
+    _wait_matched([pub])
+    for i in range(30):
+        pub.publish(Int64(data=i))
+    deadline = time.monotonic() + 10.0
+    while len(got) < 30:
+        assert time.monotonic() < deadline, len(got)
+        assert take_queued(sub, limit=7) <= 7
+        time.sleep(0.01)
+    assert got == list(range(30))
+    node.destroy_node()
+    talker.destroy_node()
+
+
+def test_spin_polled_stops_within_one_batch_when_far_behind(context):
+    # A node thousands of messages behind (the monitor, niced, at the end of a run that failed) must
+    # still see stop() or the shutdown after at most POLL_BATCH messages of a subscription, not after
+    # its whole backlog.
+    node = rclpy.create_node("polled", context=context)
+    talker = rclpy.create_node("talker", context=context)
+    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    got = []
+
+    def slow(msg) -> None:
+        got.append(msg.data)
+        time.sleep(0.0005)
+
+    node.create_subscription(Int64, "e", slow, qos)
+    pub = talker.create_publisher(Int64, "e", qos)
+    _wait_matched([pub])
+    for i in range(4 * POLL_BATCH):
+        pub.publish(Int64(data=i))
+    time.sleep(0.5)  # all of them in the reader's history
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    spin_polled(node, executor, 0.01, stop=lambda: len(got) > 0, executor_callbacks=3)
+    # One batch, and the executor's spins (each may take one message of the subscription too).
+    assert POLL_BATCH <= len(got) <= POLL_BATCH + 3 and got == list(range(len(got)))
+    spin_polled(node, executor, 0.01, stop=lambda: len(got) >= 4 * POLL_BATCH)
+    assert got == list(range(4 * POLL_BATCH))  # the rest still queued, in order, and taken at once
     node.destroy_node()
     talker.destroy_node()
 
