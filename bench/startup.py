@@ -13,6 +13,7 @@ does), so that a slow spell of this shared machine does not land on one side onl
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -21,6 +22,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -39,7 +41,7 @@ def _children_cpu_s() -> float:
 
 def time_once(root: Path, argv: list[str]) -> tuple[float, float]:
     """(wall s, CPU s) of one ``cnc`` process running ``root``'s sources."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(str(p) for p in sorted((root / "src").iterdir())))
+    env = sources_env(root)
     cpu0, t0 = _children_cpu_s(), time.perf_counter()
     subprocess.run([str(CNC), *argv], cwd=root, env=env, check=True, stdout=subprocess.DEVNULL, timeout=300)
     return time.perf_counter() - t0, _children_cpu_s() - cpu0
@@ -68,25 +70,44 @@ def measure(sides: dict[str, Path], repeats: int) -> dict:
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--base", default=None, help="also time this revision, alternately")
-    parser.add_argument("--output", type=Path, default=REPO / "bench" / "results" / "startup.json")
-    args = parser.parse_args()
+@contextlib.contextmanager
+def sides_with_base(base_rev: str | None) -> Iterator[dict[str, Path]]:
+    """``{"head": REPO}``, and ``{"base REV": worktree}`` beside it for ``base_rev`` (a temporary git
+    worktree, removed on exit)."""
     with tempfile.TemporaryDirectory() as tmp:
         sides = {"head": REPO}
-        if args.base is not None:
-            base = Path(tmp) / "base"
-            subprocess.run(
-                ["git", "worktree", "add", "--detach", "--quiet", str(base), args.base], cwd=REPO, check=True
-            )
-            sides[f"base {args.base}"] = base
+        if base_rev is None:
+            yield sides
+            return
+        base = Path(tmp) / "base"
+        add = ["git", "worktree", "add", "--detach", "--quiet", str(base), base_rev]
+        subprocess.run(add, cwd=REPO, check=True)
+        sides[f"base {base_rev}"] = base
         try:
-            figures = measure(sides, args.repeats)
+            yield sides
         finally:
-            if args.base is not None:
-                subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=REPO, check=True)
+            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=REPO, check=True)
+
+
+def sources_env(root: Path) -> dict[str, str]:
+    """The environment that runs ``root``'s sources (its packages first on PYTHONPATH)."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(str(p) for p in sorted((root / "src").iterdir())))
+
+
+def side_by_side_parser(doc: str, result_name: str) -> argparse.ArgumentParser:
+    """The options of a benchmark that alternates head with ``--base REV``: ``--repeats``, ``--base``
+    and ``--output`` (default ``bench/results/<result_name>``)."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--base", default=None, help="also measure this revision, alternately")
+    parser.add_argument("--output", type=Path, default=REPO / "bench" / "results" / result_name)
+    return parser
+
+
+def main() -> None:
+    args = side_by_side_parser(__doc__, "startup.json").parse_args()
+    with sides_with_base(args.base) as sides:
+        figures = measure(sides, args.repeats)
     result = {
         "benchmark": "startup",
         "repeats": args.repeats,
