@@ -107,6 +107,13 @@ def _one_run(index: int, folder: Path, domain: int, dump_after_s: float, py_spy:
     }
 
 
+def _commit() -> str:
+    """The revision whose code ran: the commit of this script's checkout, "+dirty" with local changes."""
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout
+    dirty = subprocess.run(["git", "status", "--porcelain"], cwd=REPO, capture_output=True, text=True).stdout
+    return head.strip() + ("+dirty" if dirty.strip() else "")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=200)
@@ -133,6 +140,7 @@ def main() -> int:
         "runs_with_dumps": [r["run"] for r in runs if r["dumps"]],
         "median_wall_s": statistics.median(r["wall_s"] for r in runs) if runs else None,
         "py_spy": py_spy is not None,
+        "commit": _commit(),
     }
     print(json.dumps(report))
     if args.output is not None:
