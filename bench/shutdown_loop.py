@@ -104,7 +104,13 @@ def _one_run(index: int, folder: Path, domain: int, dump_after_s: float, py_spy:
         "teardown_cut": (summary or {}).get("teardown_cut") or [],
         "dumps": len(dumped),
         "wall_s": wall_s,
+        "shutdown_s": (summary or {}).get("shutdown_s"),
+        "node_stop_s": (summary or {}).get("node_stop_s"),
     }
+
+
+def _slow(node_stop_s: dict[str, float] | None, over_s: float = 1.0) -> dict[str, float]:
+    return {name: s for name, s in (node_stop_s or {}).items() if s > over_s}
 
 
 def _commit() -> str:
@@ -139,6 +145,8 @@ def main() -> int:
         "returncodes": dict(collections.Counter(str(r["returncode"]) for r in runs)),
         "runs_with_dumps": [r["run"] for r in runs if r["dumps"]],
         "median_wall_s": statistics.median(r["wall_s"] for r in runs) if runs else None,
+        # Runs in which a node took over 1 s to stop after its SIGINT (cnc run then keeps the node logs).
+        "slow_stops": {r["run"]: slow for r in runs if (slow := _slow(r["node_stop_s"]))},
         "py_spy": py_spy is not None,
         "commit": _commit(),
     }

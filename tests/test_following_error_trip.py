@@ -123,3 +123,24 @@ def test_saturation_counts_the_rails_and_the_current_limit():
     assert counts["current_limit"] == {"x": 5, "y": 1}
     # With the amplifiers disabled from tick 3 on, only what came before counts.
     assert saturation_ticks(config, ("x", "y"), np.array([x, y]).T, 3)["current_limit"] == {"x": 2, "y": 0}
+
+
+def test_after_a_trip_every_servo_knows_the_amplifiers_are_off():
+    # Axis x, limited to 1 mA, trips while y has just started to move. The plant then disables every
+    # amplifier, and the engine tells every controller so (as the plant node tells the servos): from the
+    # next tick on y commands 0 V too, and, no longer following a reference it cannot reach, never trips
+    # itself (before, y drove its disabled amplifier at the 10 V rail for 53 ticks, until its own
+    # following error tripped). Its estimate, fed the 0 V the amplifier applied, stays at rest.
+    config = apply_overrides(load_config(), ["axes.x.current_limit_a=0.001"])
+    engine = Engine(config, "circle", STRATEGY)
+    result = engine.run()
+    k = result.fault["tick"]
+    assert result.fault["axis"] == "x"
+    assert np.all(result.record.command_v[k + 1 :] == 0.0)
+    assert engine.controllers["y"].following_error_trip is None
+    assert not engine.controllers["y"].amplifiers_enabled
+    # At rest (static friction holds y from the trip on) with no input, the disturbance is zero: d^ is
+    # the estimator's noise around 0, its mean over the last second within a tenth of its spread.
+    assert np.all(result.record.true_velocity_rad_s[k + 1 :, 1] == 0.0)
+    d_hat = result.record.estimate[-1000:, 1, 2]
+    assert abs(d_hat.mean()) < 0.1 * d_hat.std()

@@ -13,6 +13,7 @@
   <exec_depend>rosidl_parser</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags</test_depend>

@@ -105,6 +105,16 @@ class AxisController:
     following_error
         The following-error guard (:mod:`axis_servo.following_error`); None: no protection. Once it
         trips, every command is 0 V until :meth:`reset`.
+
+    Notes
+    -----
+    Amplifiers disabled (:meth:`set_amplifiers_enabled`: the plant's e-stop, a trip of any axis, its
+    lifecycle's deactivate): the amplifier applied nothing, so the Kalman filter is fed 0 V, not the
+    command it ignored (d^ then estimates what stops the coasting axis instead of winding up); the
+    command is 0 V, the following error is not checked (as LinuxCNC's, whose commanded position follows
+    the feedback while the machine is off) and the reference follows the encoder. Enabled again, the
+    axis holds where it stopped: the program it was following is over (a new run starts it again), and
+    the interpolator's references, sent up to the lookahead ahead, are not taken any more.
     """
 
     def __init__(
@@ -172,18 +182,35 @@ class AxisController:
         return None if self._guard is None else self._guard.trip
 
     def reset(self, position_mm: float, velocity_rad_s: float = 0.0) -> None:
-        """Start at rest at ``position_mm``: estimator, ZPETC, reference history, following-error guard."""
+        """Start at rest at ``position_mm``: estimator, ZPETC, reference history, following-error guard;
+        the amplifiers enabled."""
         if self._guard is not None:
             self._guard.reset(position_mm)
         self._xhat = (position_mm, velocity_rad_s, 0.0)
         self._u_kf_prev = 0.0
         self._reset_reference(position_mm)
         self.last: ControllerOutput | None = None
+        self.amplifiers_enabled = True
+        #: Where the axis holds once its amplifiers were disabled (mm); None while it follows the program.
+        self.hold_mm: float | None = None
+
+    def set_amplifiers_enabled(self, enabled: bool) -> None:
+        """What the amplifiers do from the tick the last :meth:`update` was for: apply its command
+        (True) or nothing (False). Called between two updates, when the plant changes them."""
+        enabled = bool(enabled)
+        guard = self._guard
+        if enabled and self.hold_mm is not None and guard is not None and guard.trip is None:
+            guard.reset(self.hold_mm)  # no error left from the coasting
+        self.amplifiers_enabled = enabled
 
     def update(
         self, reference_mm: float, measured_position_mm: float, measured_velocity_rad_s: float
     ) -> ControllerOutput:
         """One servo tick; returns u(k) and the intermediate signals."""
+        if not self.amplifiers_enabled:
+            return self._update_disabled(measured_position_mm, measured_velocity_rad_s)
+        if self.hold_mm is not None:
+            reference_mm = self.hold_mm
         # 1. ZPETC (causal form, direct form I): shift the histories, newest first.
         if self.strategy.zpetc:
             zx = self._zx
@@ -206,16 +233,8 @@ class AxisController:
         wr = (xr - self._xr_prev) * self._inv_ts_rg
         self._xr_prev = xr
         # 3. Kalman update, Eq. 3: x^(k) = F x^(k-1) + G u(k-1) + K y(k).
-        F0, F1, F2, F3, F4, F5, F6, F7, F8 = self._F
-        G0, G1, G2 = self._G
-        K0, K1, K2, K3, K4, K5 = self._K
-        x0, x1, x2 = self._xhat
-        u = self._u_kf_prev
-        ym, wm = measured_position_mm, measured_velocity_rad_s
-        e0 = F0 * x0 + F1 * x1 + F2 * x2 + G0 * u + K0 * ym + K1 * wm
-        e1 = F3 * x0 + F4 * x1 + F5 * x2 + G1 * u + K2 * ym + K3 * wm
-        e2 = F6 * x0 + F7 * x1 + F8 * x2 + G2 * u + K4 * ym + K5 * wm
-        self._xhat = (e0, e1, e2)
+        ym = measured_position_mm
+        e0, e1, e2 = self._kalman_update(self._u_kf_prev, ym, measured_velocity_rad_s)
         # 4. Control law, Eq. 6.
         u_ppc = self._kc[0] * (xr - e0) + self._kc[1] * (wr - e1)
         if self.strategy.disturbance_cancellation:
@@ -233,5 +252,29 @@ class AxisController:
             command = 0.0
             self._u_kf_prev = 0.0
         out = ControllerOutput(command, u_ppc, u_fc, wr, e0, e1, e2)
+        self.last = out
+        return out
+
+    def _kalman_update(self, u_v: float, ym: float, wm: float) -> tuple[float, float, float]:
+        """Eq. 3 with the input ``u_v`` of the tick that ended: the new estimate (x^, w^, d^)."""
+        F0, F1, F2, F3, F4, F5, F6, F7, F8 = self._F
+        G0, G1, G2 = self._G
+        K0, K1, K2, K3, K4, K5 = self._K
+        x0, x1, x2 = self._xhat
+        self._xhat = (
+            F0 * x0 + F1 * x1 + F2 * x2 + G0 * u_v + K0 * ym + K1 * wm,
+            F3 * x0 + F4 * x1 + F5 * x2 + G1 * u_v + K2 * ym + K3 * wm,
+            F6 * x0 + F7 * x1 + F8 * x2 + G2 * u_v + K4 * ym + K5 * wm,
+        )
+        return self._xhat
+
+    def _update_disabled(self, ym: float, wm: float) -> ControllerOutput:
+        """A tick with the amplifiers off (see the class notes): 0 V, the filter fed what was applied."""
+        # u(k-1) went to a disabled amplifier when it was told off before that tick was applied.
+        e0, e1, e2 = self._kalman_update(0.0, ym, wm)
+        self._u_kf_prev = 0.0
+        self._reset_reference(ym)
+        self.hold_mm = ym
+        out = ControllerOutput(0.0, 0.0, 0.0, 0.0, e0, e1, e2)
         self.last = out
         return out

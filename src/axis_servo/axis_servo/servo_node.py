@@ -6,7 +6,8 @@ on ``/drive/feedback`` of tick k with the reference of tick k at hand, computes
 ``/axis_<a>/estimate``. The controller is reset to the reference of the first tick it computes (tick 0 in
 lockstep), as the in-process engine does; the pairing is :class:`axis_servo.servo_runtime.TickPairing`.
 A following-error trip at tick k (:mod:`axis_servo.following_error`) goes on ``/diagnostics`` and to the
-plant's ``/plant/disable_amplifiers``, answered before the command of tick k (0 V) goes out.
+plant's ``/plant/disable_amplifiers``, answered before the command of tick k (0 V) goes out; the plant
+says when the amplifiers go off or on again (``/axis_<a>/amplifiers``, std_srvs/SetBool).
 
 Parameters: every machine key under its dotted name and the servo's own ``axis`` and ``peer_timeout_s``
 (:mod:`cnc_core.parameters`). ``axis`` may be left empty: the namespace ``/axis_<a>`` names it; a servo
@@ -28,13 +29,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 
 from axis_servo.build import axis_controller
 from axis_servo.following_error import TRIP_STATUS_NAME, trip_line, trip_report, trip_values
-from axis_servo.servo_runtime import TickPairing, apply_changes, resolve_axis
+from axis_servo.servo_runtime import TickPairing, apply_changes, describe_controller, resolve_axis
 from cnc_core.timebase import period_ns, tick_to_stamp
-from cnc_ros.contract import BACKGROUND_READER_DEPTH, axis_topic, reader_qos, topic
+from cnc_ros.contract import AMPLIFIERS_SERVICE, BACKGROUND_READER_DEPTH, axis_topic, reader_qos, topic
 from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_array
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet, call_service
@@ -50,8 +51,6 @@ EXIT_FAULT = 3
 
 _REFERENCE = "/cnc/reference"
 _FEEDBACK = "/drive/feedback"
-_COMMAND = "/axis_{axis}/command"
-_ESTIMATE = "/axis_{axis}/estimate"
 
 
 class ServoNode(Node):
@@ -65,11 +64,13 @@ class ServoNode(Node):
         self.controller = axis_controller(config, self.axis, config.default_strategy())
         self.period_ns = period_ns(config.sample_period_s)
         accept_updates(self, "servo", config.axis_names, self._apply)
-        topics = ((JointState, _COMMAND), (JointState, _ESTIMATE), (DiagnosticArray, "/diagnostics"))
+        topics = ((JointState, "/axis_{axis}/command"), (JointState, "/axis_{axis}/estimate"))
+        topics += ((DiagnosticArray, "/diagnostics"),)
         self.command_pub, self.estimate_pub, self.diagnostics_pub = (
             self.create_publisher(kind, axis_topic(name, self.axis), topic(name).qos) for kind, name in topics
         )
         self.disable_amplifiers = self.create_client(Trigger, "/plant/disable_amplifiers")
+        self.create_service(SetBool, AMPLIFIERS_SERVICE.format(axis=self.axis), self._on_amplifiers)
         self.tripped_at: int | None = None
         # Serialized messages both ways (cnc_ros.wire): rclpy's message conversions cost more
         # per tick than the controller. The reference reader keeps the whole lookahead a late match gets.
@@ -90,16 +91,18 @@ class ServoNode(Node):
         )
         self.fault: str | None = None
         self._watchdog = self.create_timer(0.1, self.check_peers)
-        self.get_logger().info(
-            f"servo of axis {self.axis}: strategy {self.controller.strategy}, "
-            f"alpha {self.controller.friction_feedforward.alpha}, "
-            f"delay {self.controller.delay_steps} tick(s)"
-        )
+        self.get_logger().info(describe_controller(self.axis, self.controller))
 
     def _apply(self, changes: Mapping[str, Any]) -> None:
         """Run-time changes the schema accepted: the strategy switches and this axis' α."""
         for line in apply_changes(self.controller, self.axis, changes):
             self.get_logger().info(line)
+
+    def _on_amplifiers(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """The plant, between two ticks: the amplifiers on or off from the tick it took our command of."""
+        self.controller.set_amplifiers_enabled(request.data)
+        response.success, response.message = True, "on" if request.data else "off"
+        return response
 
     # ------------------------------------------------------------------ messages
     def _axis_sample(self, topic: str, data: bytes, fields: tuple[str, ...]) -> tuple[int, tuple] | None:
@@ -160,8 +163,8 @@ class ServoNode(Node):
         self.estimate_pub.publish(self._estimate_encoder.encode(sec, nanosec, (x,), (w,), (d,)))
 
     def _trip(self, k: int, stamp: tuple[int, int]) -> None:
-        """The following error tripped at tick k: report it, and have the plant disable the amplifiers
-        before this tick's command (0 V) is sent, so that the plant applies it disabled, as the engine."""
+        """The following error tripped at tick k: report it; the plant disables the amplifiers before
+        this tick's command (0 V) is sent, so that it applies it disabled, as the engine."""
         self.tripped_at = k
         report = trip_report(self.axis, k, self.controller.following_error_trip)
         self.get_logger().error(f"FAULT: {trip_line(report)}")
@@ -189,8 +192,7 @@ class ServoNode(Node):
         return True
 
     def report_waiting(self) -> None:
-        """Say what the servo waits for, every few seconds while nothing arrives; publish the counts of
-        refused inputs that came since they were last published (those under the log rate limit)."""
+        """Say what the servo waits for while nothing arrives; publish the refused inputs' counts."""
         self.rejected.publish()
         what = self.pairing.waiting_for()
         if what is not None:
@@ -225,16 +227,14 @@ def run_lockstep(node: ServoNode) -> int:
 def main(args: Sequence[str] | None = None) -> int:
     """``servo --ros-args -r __ns:=/axis_x [--params-file P]``: the lockstep fast loop."""
     init_node_process(args)
-    node = None
-    code = 0
+    node, code = None, 0
     try:
         node = ServoNode()
         code = run_lockstep(node)
     except ValueError as exc:
         if node is not None:
             raise  # not a start-up refusal
-        # A parameter, the axis or the design is unusable: one line saying which.
-        print(f"servo: {exc}", file=sys.stderr)
+        print(f"servo: {exc}", file=sys.stderr)  # a parameter, the axis or the design is unusable
         code = EXIT_USAGE
     except (KeyboardInterrupt, ExternalShutdownException, LockstepShutdown):
         code = EXIT_FAULT if node is not None and node.fault else 0

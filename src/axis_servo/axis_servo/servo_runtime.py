@@ -33,6 +33,7 @@ __all__ = [
     "AxisError",
     "TickPairing",
     "apply_changes",
+    "describe_controller",
     "resolve_axis",
     "updated_strategy",
 ]
@@ -257,3 +258,11 @@ def apply_changes(controller: AxisController, axis: str, changes: Mapping[str, A
         controller.set_friction_feedforward(replace(controller.friction_feedforward, alpha=float(alpha)))
         done.append(f"friction_compensation_alpha now {alpha}")
     return done
+
+
+def describe_controller(axis: str, controller: AxisController) -> str:
+    """The servo's start-up line: its axis, strategy, α and the ZPETC's delay."""
+    return (
+        f"servo of axis {axis}: strategy {controller.strategy}, "
+        f"alpha {controller.friction_feedforward.alpha}, delay {controller.delay_steps} tick(s)"
+    )

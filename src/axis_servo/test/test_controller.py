@@ -107,3 +107,72 @@ def test_strategy_names_round_trip():
         ControlStrategy.from_name("pid")
     assert AxisController(DESIGN, ControlStrategy.from_name("ppc"), _ffric()).delay_steps == 0
     assert AxisController(DESIGN, ControlStrategy.from_name("zpetc+ppc+dc"), _ffric()).delay_steps == 2
+
+
+def _guarded_controller(strategy="zpetc+ppc+dc+ffric"):
+    from axis_servo.following_error import FollowingErrorGuard
+
+    guard = FollowingErrorGuard(1.0, 0.2, 100.0, 1e-3, max_delay_steps=DESIGN.zpetc.preview_steps)
+    ctl = AxisController(DESIGN, ControlStrategy.from_name(strategy), _ffric(), IDEAL_DAC, guard)
+    ctl.reset(0.0)
+    return ctl
+
+
+def test_amplifiers_off_give_0_v_and_the_filter_is_fed_0_v_not_the_ignored_command():
+    ctl = _guarded_controller()
+    for k in range(50):  # moving, enabled: a non-zero command the filter is fed
+        ctl.update(0.01 * k, 0.0098 * k, 0.05)
+    assert ctl.last.command_v != 0.0
+    ctl.set_amplifiers_enabled(False)  # the command of the last tick went to a disabled amplifier
+    xhat = np.array(ctl._xhat)
+    F = (np.eye(3) - DESIGN.kalman_gain @ DESIGN.model.C) @ DESIGN.model.A
+    measurements = [(0.49 + 0.001 * j, 0.3 - 0.01 * j) for j in range(40)]
+    for j, (ym, wm) in enumerate(measurements):
+        # A reference 5 mm away (the interpolator's program runs on): no trip while disabled.
+        out = ctl.update(5.0 + j, ym, wm)
+        xhat = F @ xhat + DESIGN.kalman_gain @ np.array([ym, wm])  # Eq. 3 with u = 0, in numpy
+        assert out.command_v == 0.0 and out.ppc_command_v == 0.0 and out.friction_command_v == 0.0
+        np.testing.assert_allclose(
+            [out.estimated_position_mm, out.estimated_velocity_rad_s, out.estimated_disturbance_v],
+            xhat,
+            rtol=1e-12,
+            atol=1e-12,
+        )
+    assert ctl.following_error_trip is None
+    assert ctl.hold_mm == measurements[-1][0]
+
+
+def test_amplifiers_on_again_hold_where_the_axis_stopped_whatever_the_reference():
+    def disabled_then_enabled():
+        ctl = _guarded_controller()
+        for k in range(30):
+            ctl.update(0.02 * k, 0.02 * k - 0.001, 0.1)
+        ctl.set_amplifiers_enabled(False)
+        for j in range(20):
+            ctl.update(10.0, 0.6 + 0.001 * j, 0.05)
+        ctl.set_amplifiers_enabled(True)
+        return ctl
+
+    a, b = disabled_then_enabled(), disabled_then_enabled()
+    hold = a.hold_mm
+    assert hold == 0.6 + 0.001 * 19
+    for j in range(200):
+        ym = hold + 0.002 * np.exp(-j / 20.0)
+        out_a = a.update(3.0 + j, ym, 0.0)  # the program's reference, far away and moving
+        out_b = b.update(hold, ym, 0.0)  # the held position itself
+        assert out_a == out_b
+    # It holds: the command pulls the axis back to the hold, and the guard, reset there, stays quiet.
+    assert a.following_error_trip is None and out_a.reference_velocity_rad_s == 0.0
+
+
+def test_a_trip_stays_latched_when_the_amplifiers_are_told_on():
+    ctl = _guarded_controller("ppc")
+    ctl.update(0.0, 0.0, 0.0)
+    ctl.update(0.0, -0.5, 0.0)  # 0.5 mm error at rest: above MIN_FERROR 0.2 mm
+    trip = ctl.following_error_trip
+    assert trip is not None
+    ctl.set_amplifiers_enabled(False)
+    ctl.update(0.0, -0.5, 0.0)
+    ctl.set_amplifiers_enabled(True)
+    assert ctl.following_error_trip is trip
+    assert ctl.update(0.0, -0.5, 0.0).command_v == 0.0

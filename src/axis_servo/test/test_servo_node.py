@@ -4,7 +4,8 @@ The lockstep test publishes /cnc/reference (transient local) and /drive/feedback
 feedback only once the command of the previous tick came back) and checks that every command and estimate
 equal, bit for bit, what an AxisController built in-process from the paper's x axis computes. Midway it
 switches the ZPETC off and α to 0.5 over the parameter service (applied to the in-process controller at
-the same tick) and tries α = 5 (refused, α stays 0.5). The other tests start servos the way a user might
+the same tick) and tries α = 5 (refused, α stays 0.5); later it says, as the plant does, that the
+amplifiers are off (``/axis_x/amplifiers``) and on again. The other tests start servos the way a user might
 get wrong (no namespace, an axis the machine lacks) and check the one-line refusal, the schema's checks of
 run-time changes, the fault on a missing reference and the report of what a lone servo waits for.
 """
@@ -111,7 +112,8 @@ class ServoTester:
         return self.until(lambda: sum(text in line for line in self.log) >= times)
 
     def _call(self, srv_type, service: str, request):
-        client = self.node.create_client(srv_type, f"{self.servo}/{service}")
+        name = service if service.startswith("/") else f"{self.servo}/{service}"
+        client = self.node.create_client(srv_type, name)
         assert client.wait_for_service(timeout_sec=30.0), f"no {self.servo}/{service}"
         future = client.call_async(request)
         self.executor.spin_until_future_complete(future, timeout_sec=30.0)
@@ -136,7 +138,9 @@ class ServoTester:
 
 
 def test_commands_match_in_process_controller_bit_for_bit(ros):
-    ticks, switch_at = 400, 200
+    from std_srvs.srv import SetBool
+
+    ticks, switch_at, amplifiers_off, amplifiers_on = 460, 200, 400, 430
     proc, ctx = ros(50, _servo_args("-r", "__ns:=/axis_x", peer_timeout_s=30.0))
     t = ServoTester(ctx)
     ref_pub = t.node.create_publisher(JointState, "/cnc/reference", topic("/cnc/reference").qos)
@@ -173,6 +177,11 @@ def test_commands_match_in_process_controller_bit_for_bit(ros):
             for c, alpha in ((ctl, 0.5), (alpha_5, 5.0)):
                 c.set_strategy(ControlStrategy(True, False, True))
                 c.set_friction_feedforward(_ffric(alpha))
+        if k in (amplifiers_off, amplifiers_on):  # as the plant does, between two ticks
+            enabled = k == amplifiers_on
+            assert t._call(SetBool, "/axis_x/amplifiers", SetBool.Request(data=enabled)).success
+            for c in (ctl, unswitched, alpha_5):
+                c.set_amplifiers_enabled(enabled)
         xm, wm = _feedback(k)
         msg = JointState(name=["x", "y"], position=[xm, 0.0], velocity=[wm, 0.0])
         _stamp(msg, k)
@@ -203,8 +212,11 @@ def test_commands_match_in_process_controller_bit_for_bit(ros):
         assert est.velocity[0] == exp.estimated_velocity_rad_s, k
         assert est.effort[0] == exp.estimated_disturbance_v, k
     assert any(abs(e[0].command_v) > 0.1 for e in expected)
+    # Told the amplifiers are off, it sends 0 V (the reference still moves); on again, it drives.
+    assert all(commands[k].effort[0] == 0.0 for k in range(amplifiers_off, amplifiers_on))
+    assert any(commands[k].effort[0] != 0.0 for k in range(amplifiers_on, ticks))
     # The switch and the refusal matter: without the switch, or with α = 5, the commands would differ.
-    after = expected[switch_at:]
+    after = expected[switch_at:amplifiers_off]
     assert any(e[0].command_v != e[1].command_v for e in after)
     assert any(e[0].command_v != e[2].command_v for e in after)
     assert "friction_compensation_alpha now 0.5" in out and "zpetc=False" in out

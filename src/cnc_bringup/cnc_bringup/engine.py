@@ -303,6 +303,8 @@ class Engine:
                 )
             if fault is None and (fault := self._first_trip(k)) is not None:
                 self.plant.disable_amplifiers()  # before u(k) is applied, as the plant node does
+                for _, _, ctl in pairs:  # and every servo told so before tick k + 1, as the plant tells them
+                    ctl.set_amplifiers_enabled(False)
             step(commands)
         data = np.frombuffer(signals, dtype=float).reshape(n, len(self.axes), 9)
         time_s = np.arange(n) * self.config.sample_period_s

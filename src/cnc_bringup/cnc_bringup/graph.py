@@ -137,7 +137,8 @@ class GraphRunner:
     QUIET_S = 0.6
     #: Seconds each group of processes gets to exit after SIGINT.
     GRACE_S = 10.0
-    #: A failed run's error says how long each node took to stop when all of them took longer.
+    #: A failed run's error says how long each node took to stop when all of them took longer; a good
+    #: run keeps the node logs when one of them took longer.
     SLOW_STOP_S = 1.0
 
     def __init__(
@@ -198,7 +199,8 @@ class GraphRunner:
         """Start the graph, run the program, stop the graph, and report.
 
         The node logs and parameter file live in a temporary directory: removed after a good run, kept
-        (and named in the error) after a failed one.
+        (and named in the error) after a failed one, and after a good one in which a node took longer
+        than ``SLOW_STOP_S`` to stop (named in a warning).
         """
         workdir = Path(tempfile.mkdtemp(prefix="cnc-run-"))
         there_before = self.record is not None and self.record.exists()  # refused: never this run's
@@ -213,7 +215,12 @@ class GraphRunner:
         except BaseException:
             print(f"cnc run: node logs kept in {workdir}", file=sys.stderr)
             raise
-        shutil.rmtree(workdir, ignore_errors=True)
+        slow = {name: s for name, s in run.summary["node_stop_s"].items() if s > self.SLOW_STOP_S}
+        if slow:  # a good run, but a node slow to stop: its log (a stack report at 3 s) says why
+            each = ", ".join(f"{name} {s:.2f} s" for name, s in slow.items())
+            print(f"cnc run: slow to stop after SIGINT: {each}; node logs kept in {workdir}", file=sys.stderr)
+        else:
+            shutil.rmtree(workdir, ignore_errors=True)
         return run
 
     def node_stop_s(self) -> dict[str, float]:

@@ -25,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from cnc_ros.wire import decode_string
 
 __all__ = [
+    "AMPLIFIERS_SERVICE",
     "BACKGROUND_READER_DEPTH",
     "CONTRACT",
     "MAX_LOOKAHEAD_TICKS",
@@ -164,6 +165,10 @@ CONTRACT: tuple[TopicSpec, ...] = (
 )
 
 _BY_NAME = {spec.name: spec for spec in CONTRACT}
+
+#: The service (std_srvs/SetBool) by which the plant tells axis a's servo, between two ticks, that the
+#: amplifiers are on (True) or off (False) from the tick it just took the commands of; served by the servo.
+AMPLIFIERS_SERVICE = "/axis_{axis}/amplifiers"
 
 
 def topic(name: str) -> TopicSpec:

@@ -36,10 +36,12 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
+from std_srvs.srv import SetBool
 
+from cnc_ros.contract import AMPLIFIERS_SERVICE
 from cnc_ros.polled_spin import spin_ready_callbacks, take_queued
 
-__all__ = ["LockstepShutdown", "LockstepWaitSet", "call_service"]
+__all__ = ["AmplifierStateLink", "LockstepShutdown", "LockstepWaitSet", "call_service"]
 
 
 class LockstepShutdown(Exception):  # noqa: N818 - not an error: a request to stop
@@ -204,3 +206,31 @@ def call_service(client: Client, request: object, timeout_s: float) -> object | 
         if header is not None and header.request_id.sequence_number == sequence:
             return response
     return None
+
+
+class AmplifierStateLink:
+    """The plant's side of :data:`cnc_ros.contract.AMPLIFIERS_SERVICE`: tells every servo, between two
+    ticks, that the amplifiers went off or on, and waits for each answer (:func:`call_service`), so that
+    a servo knows it before the feedback of the next tick reaches it, as the engine's controllers do."""
+
+    def __init__(self, node: Node, axes: Sequence[str], timeout_s: float = 1.0) -> None:
+        self._request = SetBool.Request
+        self._clients = {a: node.create_client(SetBool, AMPLIFIERS_SERVICE.format(axis=a)) for a in axes}
+        self._logger = node.get_logger()
+        self.timeout_s = timeout_s
+        self.told_enabled = True  #: what the servos were last told (they start with the amplifiers on)
+
+    def tell(self, enabled: bool) -> list[str]:
+        """Tell the servos ``enabled`` if it is not what they were last told; the axes that did not answer
+        (each logged as an error)."""
+        if enabled == self.told_enabled:
+            return []
+        self.told_enabled = enabled
+        silent = [
+            a
+            for a, client in self._clients.items()
+            if call_service(client, self._request(data=enabled), self.timeout_s) is None
+        ]
+        for a in silent:
+            self._logger.error(f"the servo of axis {a} did not answer {self._clients[a].srv_name}")
+        return silent

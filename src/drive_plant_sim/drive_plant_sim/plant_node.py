@@ -25,6 +25,7 @@ from cnc_core.timebase import period_ns, tick_to_stamp
 from cnc_ros.contract import axis_topic, contract_topics, read_recorder_progress, reader_qos, topic
 from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_array
 from cnc_ros.guard import RejectedMessage, read_joints
+from cnc_ros.lockstep import AmplifierStateLink
 from cnc_ros.parameters import declare_node_parameters
 from cnc_ros.wire import JointStateEncoder, encode_clock
 from drive_plant_sim.build import configured_drive_plant, initial_positions_mm
@@ -84,6 +85,7 @@ class PlantNode(LifecycleNode):
         self.fault, self._run_started, self._wall_timer = None, 0.0, None  # fault: str | None
         for name, event in SERVICES.items():
             self.create_service(Trigger, f"~/{name}", partial(self.on_enable_event, event))
+        self.servo_amplifiers = AmplifierStateLink(self, self.axes)
         # Under a plain executor: starts the ticks, then watches the peers (main()'s fast loop does both).
         self._poll_timer = self.create_timer(0.02, self._poll)
         settings = ", ".join(f"{k} {run[k]}" for k in ("seed", "ticks", "clock_mode", "cutting"))
@@ -228,6 +230,7 @@ class PlantNode(LifecycleNode):
             self._advance()
 
     def _advance(self) -> None:
+        self.servo_amplifiers.tell(self.machine.enable.amplifiers_enabled)  # what u(k) met, before k + 1
         self.machine.plant.step(self.book.advance())
         if not self.book.finished:
             if self.recorder.holds_back(self.book.tick):

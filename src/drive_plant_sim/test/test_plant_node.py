@@ -315,6 +315,56 @@ def test_estop_latches_reset_needs_no_fault_start_enables_again(ros):
     assert not call("start").success
 
 
+def test_the_servos_are_told_of_the_amplifiers_between_the_tick_and_the_next_feedback(ros):
+    """The plant calls each axis' ``/axis_<a>/amplifiers`` (std_srvs/SetBool) when an e-stop turns the
+    amplifiers off and a start turns them on again: after it took the commands of the tick it says the
+    change came at, before it publishes the next tick's feedback (what a servo computes its next
+    command from), and only on a change."""
+    from std_srvs.srv import SetBool, Trigger
+
+    proc, ctx = ros(41, _plant_args(ticks=0, peer_timeout_s=60.0))
+    node = rclpy.create_node("plant_tester", context=ctx)
+    pubs = {a: node.create_publisher(JointState, f"/axis_{a}/command", COMMAND_QOS) for a in "xy"}
+    newest_feedback = [-1]
+    told: list[tuple[str, bool, int]] = []  # (axis, enabled, newest feedback tick when told)
+
+    def on_feedback(msg: JointState) -> None:
+        newest_feedback[0] = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+        for a in "xy":
+            cmd = JointState(name=[a], effort=[1.0])
+            cmd.header.stamp = msg.header.stamp
+            pubs[a].publish(cmd)
+
+    def serve(axis: str):
+        def on_request(request, response):
+            told.append((axis, request.data, newest_feedback[0]))
+            response.success = True
+            return response
+
+        return on_request
+
+    for a in "xy":
+        node.create_service(SetBool, f"/axis_{a}/amplifiers", serve(a))
+    speeds: list[float] = []
+    statuses: list[str] = []
+    _watch_amplifiers(node, on_feedback, speeds, statuses)
+    executor = _executor(node, ctx)
+    clients = {name: node.create_client(Trigger, f"/plant/{name}") for name in ("estop", "reset", "start")}
+    assert spin_until(executor, lambda: len(speeds) > 100, START_TIMEOUT_S), proc.stop()[1]
+    assert told == []  # nothing changed yet
+    assert _call(executor, clients["estop"], Trigger.Request()).success
+    assert spin_until(executor, lambda: len(told) == 2 and len(statuses) == 1, START_TIMEOUT_S)
+    off_tick = int(re.search(r"disabled at tick (\d+) \(estop\)", statuses[0]).group(1))
+    assert sorted(told) == [("x", False, off_tick), ("y", False, off_tick)]
+    assert spin_until(executor, lambda: len(speeds) > off_tick + 50, START_TIMEOUT_S)
+    assert len(told) == 2  # told once, not every tick
+    assert _call(executor, clients["reset"], Trigger.Request()).success
+    assert _call(executor, clients["start"], Trigger.Request()).success
+    assert spin_until(executor, lambda: len(told) == 4 and len(statuses) == 2, START_TIMEOUT_S)
+    on_tick = int(re.search(r"enabled at tick (\d+) \(start\)", statuses[1]).group(1))
+    assert sorted(told[2:]) == [("x", True, on_tick), ("y", True, on_tick)]
+
+
 def test_a_nan_command_is_refused_naming_axis_and_tick_and_never_reaches_the_dac(ros):
     # Issue #9: a NaN effort on /axis_x/command made the plant exit 2 with "DAC command is NaN" (no axis,
     # no tick). Now it is refused (cnc_ros.guard) with a WARN naming the topic, the joint and the value,
