@@ -53,7 +53,11 @@ def _children(pid: int) -> dict[int, str]:
 
 
 def _node_name(command: str) -> str:
-    executable = Path(command.split(" ", 1)[0]).name
+    """``plant``, ``servo /axis_x``, ...: the node's executable in its command line. A console script runs
+    as ``.../python3.11 .../bin/plant ...`` (its shebang): the interpreter is not the name."""
+    words = command.split()
+    scripts = [w for w in words if not Path(w).name.startswith("python")]
+    executable = Path(scripts[0]).name if scripts else ""
     return f"{executable} {command.split('__ns:=')[1].split()[0]}" if "__ns:=" in command else executable
 
 

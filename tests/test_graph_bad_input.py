@@ -11,6 +11,7 @@ its own: a stopped servo), the plant faults within 2 s naming it, with the ampli
 `cnc run` exits non-zero. Own ROS_DOMAIN_IDs 171-172.
 """
 
+import contextlib
 import json
 import math
 import os
@@ -23,11 +24,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from cnc_bringup.engine import Engine
 from cnc_core.config import load_config
 from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
-from cnc_ros.contract import reader_qos, topic
+from cnc_ros.contract import read_recorder_progress, reader_qos, topic
 from cnc_ros.harness import domain_processes
 
 from node_harness import cnc_run, kill_what_is_left, wait_gone
@@ -52,7 +54,7 @@ class Injector:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.tick = -1
-        self.reference_tick = -1  #: the newest tick /cnc/reference was seen for
+        self.reference_tick = -1  #: the newest tick of /cnc/reference the recorder holds
         self.command_tick: dict[str, int] = {}  #: axis -> the newest tick its servo commanded
         self.statuses: list = []
         self.node.create_subscription(Clock, "/clock", self._on_clock, reader_qos("/clock", depth=1))
@@ -65,15 +67,19 @@ class Injector:
         self.tick = max(self.tick, stamp_to_tick(msg.clock.sec, msg.clock.nanosec, PERIOD_NS))
 
     def follow_reference(self) -> None:
-        """Track the newest /cnc/reference tick (depth 1: only the newest matters, and 10 000 taken here
-        one by one outlasted the run)."""
+        """Track how far the interpolator's references reach, by the recorder's count of them (it sends
+        ticks 0, 1, 2, ... once each, and the recorder takes every one): readers of /cnc/reference here
+        did not do. 10 000 taken one by one outlasted the run; a reliable reader of depth 1, matched
+        before the interpolator's burst of lookahead, was left at tick 1677 for the rest of a run; a
+        best-effort one missed the burst."""
         self.node.create_subscription(
-            JointState, "/cnc/reference", self._on_reference, reader_qos("/cnc/reference", depth=1)
+            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress"), raw=True
         )
 
-    def _on_reference(self, msg: JointState) -> None:
-        tick = stamp_to_tick(msg.header.stamp.sec, msg.header.stamp.nanosec, PERIOD_NS)
-        self.reference_tick = max(self.reference_tick, tick)
+    def _on_progress(self, data: bytes) -> None:
+        with contextlib.suppress(ValueError):
+            counts = read_recorder_progress(data).counts
+            self.reference_tick = max(self.reference_tick, counts.get("/cnc/reference", 0) - 1)
 
     def follow_commands(self, axes) -> None:
         """Track the newest tick each servo of ``axes`` commanded."""
