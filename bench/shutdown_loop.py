@@ -113,8 +113,11 @@ def _one_run(index: int, folder: Path, domain: int, dump_after_s: float, py_spy:
     }
 
 
-def _slow(node_stop_s: dict[str, float] | None, over_s: float = 1.0) -> dict[str, float]:
-    return {name: s for name, s in (node_stop_s or {}).items() if s > over_s}
+def _slow(node_stop_s: dict[str, float] | None) -> dict[str, float]:
+    """The nodes whose stop took longer than the runner's ``SLOW_STOP_S`` (it kept their logs then)."""
+    from cnc_bringup.graph import GraphRunner
+
+    return {name: s for name, s in (node_stop_s or {}).items() if s > GraphRunner.SLOW_STOP_S}
 
 
 def _commit() -> str:
@@ -149,7 +152,7 @@ def main() -> int:
         "returncodes": dict(collections.Counter(str(r["returncode"]) for r in runs)),
         "runs_with_dumps": [r["run"] for r in runs if r["dumps"]],
         "median_wall_s": statistics.median(r["wall_s"] for r in runs) if runs else None,
-        # Runs in which a node took over 1 s to stop after its SIGINT (cnc run then keeps the node logs).
+        # Runs in which a node was slow to stop after its SIGINT (cnc run then keeps the node logs).
         "slow_stops": {r["run"]: slow for r in runs if (slow := _slow(r["node_stop_s"]))},
         "py_spy": py_spy is not None,
         "commit": _commit(),

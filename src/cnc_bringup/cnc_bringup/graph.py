@@ -217,8 +217,10 @@ class GraphRunner:
             raise
         slow = {name: s for name, s in run.summary["node_stop_s"].items() if s > self.SLOW_STOP_S}
         if slow:  # a good run, but a node slow to stop: its log (a stack report at 3 s) says why
-            each = ", ".join(f"{name} {s:.2f} s" for name, s in slow.items())
-            print(f"cnc run: slow to stop after SIGINT: {each}; node logs kept in {workdir}", file=sys.stderr)
+            print(
+                f"cnc run: slow to stop after SIGINT: {_stop_times(slow)}; node logs kept in {workdir}",
+                file=sys.stderr,
+            )
         else:
             shutil.rmtree(workdir, ignore_errors=True)
         return run
@@ -233,7 +235,7 @@ class GraphRunner:
         at = self._moments
         if "stopped" not in at or at["stopped"] - at["stopping"] <= self.SLOW_STOP_S:
             return ""
-        each = ", ".join(f"{name} {s:.2f} s" for name, s in self.node_stop_s().items())
+        each = _stop_times(self.node_stop_s())
         return f"stopping the graph took {at['stopped'] - at['stopping']:.1f} s ({each})\n"
 
     def _what_was_recorded(self) -> str:
@@ -541,6 +543,11 @@ class GraphRunner:
         if any(missing.values()):
             text = ", ".join(f"{t}: {k}" for t, k in missing.items() if k)
             raise GraphError(f"ticks missing from the recording {recording} (of {n}): {text}")
+
+
+def _stop_times(stops: dict[str, float]) -> str:
+    """``plant 0.01 s, monitor 1.69 s``: each node's stop, for a line on stderr."""
+    return ", ".join(f"{name} {s:.2f} s" for name, s in stops.items())
 
 
 def _first_ticks(arr: np.ndarray, n: int) -> np.ndarray:

@@ -214,7 +214,6 @@ class AmplifierStateLink:
     a servo knows it before the feedback of the next tick reaches it, as the engine's controllers do."""
 
     def __init__(self, node: Node, axes: Sequence[str], timeout_s: float = 1.0) -> None:
-        self._request = SetBool.Request
         self._clients = {a: node.create_client(SetBool, AMPLIFIERS_SERVICE.format(axis=a)) for a in axes}
         self._logger = node.get_logger()
         self.timeout_s = timeout_s
@@ -229,7 +228,7 @@ class AmplifierStateLink:
         silent = [
             a
             for a, client in self._clients.items()
-            if call_service(client, self._request(data=enabled), self.timeout_s) is None
+            if call_service(client, SetBool.Request(data=enabled), self.timeout_s) is None
         ]
         for a in silent:
             self._logger.error(f"the servo of axis {a} did not answer {self._clients[a].srv_name}")

@@ -72,10 +72,9 @@ def take_queued(
     return taken
 
 
-def take_all(node: Node, limit: int | None = None) -> int:
-    """Take every queued message (at most ``limit`` of each subscription) of every subscription of
-    ``node`` into its callback; return the count."""
-    return sum(take_queued(sub, limit=limit) for sub in list(node.subscriptions))
+def take_all(node: Node) -> int:
+    """Take every queued message of every subscription of ``node`` into its callback; return the count."""
+    return sum(take_queued(sub) for sub in list(node.subscriptions))
 
 
 #: Messages :func:`spin_polled` takes of one subscription before it looks again whether to stop: a

@@ -35,6 +35,20 @@ def _wait_matched(pubs, timeout_s=10.0):
         time.sleep(0.01)
 
 
+def _queued(context, name: str, depth: int, callback, values, raw: bool = False):
+    """``(node, talker, subscription)``: ``node`` subscribed to ``name`` with ``callback``, ``talker``
+    matched to it and done publishing ``values`` (Int64, reliable, KEEP_LAST ``depth``)."""
+    node = rclpy.create_node("polled", context=context)
+    talker = rclpy.create_node("talker", context=context)
+    qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+    sub = node.create_subscription(Int64, name, callback, qos, raw=raw)
+    pub = talker.create_publisher(Int64, name, qos)
+    _wait_matched([pub])
+    for v in values:
+        pub.publish(Int64(data=v))
+    return node, talker, sub
+
+
 def test_take_all_hands_every_queued_message_to_its_own_callback(context):
     node = rclpy.create_node("polled", context=context)
     talker = rclpy.create_node("talker", context=context)
@@ -64,15 +78,8 @@ def test_take_all_hands_every_queued_message_to_its_own_callback(context):
 
 
 def test_take_queued_hands_each_message_to_the_given_function_instead_of_the_callback(context):
-    node = rclpy.create_node("polled", context=context)
-    talker = rclpy.create_node("talker", context=context)
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     by_callback, delivered = [], []
-    sub = node.create_subscription(Int64, "c", by_callback.append, qos, raw=True)
-    pub = talker.create_publisher(Int64, "c", qos)
-    _wait_matched([pub])
-    for i in range(50):
-        pub.publish(Int64(data=7 * i))
+    node, talker, sub = _queued(context, "c", 100, by_callback.append, [7 * i for i in range(50)], raw=True)
     deadline = time.monotonic() + 10.0
     taken = 0
     while len(delivered) < 50:
@@ -88,15 +95,8 @@ def test_take_queued_hands_each_message_to_the_given_function_instead_of_the_cal
 
 
 def test_take_queued_takes_at_most_its_limit_and_leaves_the_rest_queued(context):
-    node = rclpy.create_node("polled", context=context)
-    talker = rclpy.create_node("talker", context=context)
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     got = []
-    sub = node.create_subscription(Int64, "d", lambda m: got.append(m.data), qos)
-    pub = talker.create_publisher(Int64, "d", qos)
-    _wait_matched([pub])
-    for i in range(30):
-        pub.publish(Int64(data=i))
+    node, talker, sub = _queued(context, "d", 100, lambda m: got.append(m.data), range(30))
     deadline = time.monotonic() + 10.0
     while len(got) < 30:
         assert time.monotonic() < deadline, len(got)
@@ -111,20 +111,13 @@ def test_spin_polled_stops_within_one_batch_when_far_behind(context):
     # A node thousands of messages behind (the monitor, niced, at the end of a run that failed) must
     # still see stop() or the shutdown after at most POLL_BATCH messages of a subscription, not after
     # its whole backlog.
-    node = rclpy.create_node("polled", context=context)
-    talker = rclpy.create_node("talker", context=context)
-    qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
     got = []
 
     def slow(msg) -> None:
         got.append(msg.data)
         time.sleep(0.0005)
 
-    node.create_subscription(Int64, "e", slow, qos)
-    pub = talker.create_publisher(Int64, "e", qos)
-    _wait_matched([pub])
-    for i in range(4 * POLL_BATCH):
-        pub.publish(Int64(data=i))
+    node, talker, _ = _queued(context, "e", 5000, slow, range(4 * POLL_BATCH))
     time.sleep(0.5)  # all of them in the reader's history
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
