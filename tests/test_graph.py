@@ -10,6 +10,7 @@ import signal
 import tempfile
 import time
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -41,11 +42,10 @@ def circle_runs(tmp_path_factory):
     config = load_config()
     out = tmp_path_factory.mktemp("graph")
     runs = []
-    # The runner's temporary directory (node logs, parameter file) goes away after a good run.
-    scratch = out / "scratch"
-    scratch.mkdir()
-    saved_tempdir, tempfile.tempdir = tempfile.tempdir, str(scratch)
     for i, domain in enumerate((80, 81)):
+        # The runner's temporary directory (node logs, parameter file) goes away after a good run.
+        scratch = out / f"scratch{i}"
+        scratch.mkdir()
         runner = GraphRunner(
             config,
             "circle",
@@ -55,16 +55,22 @@ def circle_runs(tmp_path_factory):
             progress=False,
             domain_id=domain,
         )
-        try:
-            runs.append(runner.run())
-        finally:
-            runner.stop_all()
+        with mock.patch.object(tempfile, "tempdir", str(scratch)):
+            try:
+                runs.append(runner.run())
+            finally:
+                runner.stop_all()
         # Every node ended on the runner's SIGINT: none had to be terminated or killed (issue #9.7).
         assert runs[-1].summary["forced_shutdown"] == {}
         assert runs[-1].summary["teardown_cut"] == []  # none needed its teardown deadline either
         assert wait_gone(domain) == []
-        assert list(scratch.iterdir()) == [], "the runner left its temporary directory behind"
-    tempfile.tempdir = saved_tempdir
+        left = list(scratch.iterdir())
+        stops = runs[-1].summary["node_stop_s"]
+        if max(stops.values()) > GraphRunner.SLOW_STOP_S:
+            # Unless a node was slow to stop after its SIGINT: then the logs are kept, and said to be.
+            assert len(left) == 1 and any(left[0].glob("*.log")), (stops, left)
+        else:
+            assert left == [], f"the runner left its temporary directory behind (node stops {stops})"
     engine = Engine(config, "circle", "zpetc+ppc+dc+ffric", seed=3).run()
     return runs, engine
 

@@ -4,14 +4,13 @@ A test publisher in this process, on the graph's ROS_DOMAIN_ID, follows ``/clock
 input topic of the nodes (``/axis_x/command`` of the plant; ``/drive/feedback`` and ``/cnc/reference`` of
 the servos and the monitor; ``/drive/true_state`` of the monitor; ``/clock`` of the interpolator) a NaN, a
 wrong-length, a wrong-name message stamped at the current tick and a good-looking one stamped 100 ticks in
-the past and 3 000 in the future. Each node refuses them (cnc_ros.guard) and reports the counts on
-/diagnostics; the good message of each tick still comes, so the run completes with the engine's
-metrics. When the only command of a tick is the bad one (a servo killed right after a NaN command of
-its own: a stopped servo), the plant faults within 2 s naming it, with the amplifiers disabled, and
-`cnc run` exits non-zero. Own ROS_DOMAIN_IDs 171-172.
+the past and 3 000 in the future (a copy of the reference of its tick). Each node refuses them
+(cnc_ros.guard) and reports the counts on /diagnostics; the good message of each tick still comes, so
+the run completes with the engine's metrics. When the only command of a tick is the bad one (a servo
+killed right after a NaN command of its own: a stopped servo), the plant faults within 2 s naming it,
+with the amplifiers disabled, and `cnc run` exits non-zero. Own ROS_DOMAIN_IDs 171-172.
 """
 
-import contextlib
 import json
 import math
 import os
@@ -24,12 +23,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 
 from cnc_bringup.engine import Engine
 from cnc_core.config import load_config
 from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
-from cnc_ros.contract import read_recorder_progress, reader_qos, topic
+from cnc_interpolator.build import build_interpolator, load_program
+from cnc_interpolator.lookahead import Program
+from cnc_ros.contract import reader_qos, topic
 from cnc_ros.harness import domain_processes
 
 from node_harness import cnc_run, kill_what_is_left, wait_gone
@@ -54,7 +54,6 @@ class Injector:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.tick = -1
-        self.reference_tick = -1  #: the newest tick of /cnc/reference the recorder holds
         self.command_tick: dict[str, int] = {}  #: axis -> the newest tick its servo commanded
         self.statuses: list = []
         self.node.create_subscription(Clock, "/clock", self._on_clock, reader_qos("/clock", depth=1))
@@ -65,21 +64,6 @@ class Injector:
 
     def _on_clock(self, msg: Clock) -> None:
         self.tick = max(self.tick, stamp_to_tick(msg.clock.sec, msg.clock.nanosec, PERIOD_NS))
-
-    def follow_reference(self) -> None:
-        """Track how far the interpolator's references reach, by the recorder's count of them (it sends
-        ticks 0, 1, 2, ... once each, and the recorder takes every one): readers of /cnc/reference here
-        did not do. 10 000 taken one by one outlasted the run; a reliable reader of depth 1, matched
-        before the interpolator's burst of lookahead, was left at tick 1677 for the rest of a run; a
-        best-effort one missed the burst."""
-        self.node.create_subscription(
-            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress"), raw=True
-        )
-
-    def _on_progress(self, data: bytes) -> None:
-        with contextlib.suppress(ValueError):
-            counts = read_recorder_progress(data).counts
-            self.reference_tick = max(self.reference_tick, counts.get("/cnc/reference", 0) - 1)
 
     def follow_commands(self, axes) -> None:
         """Track the newest tick each servo of ``axes`` commanded."""
@@ -128,8 +112,24 @@ class Injector:
         rclpy.shutdown(context=self.context)
 
 
-def _inject_everywhere(inj: Injector) -> int:
-    """Bad messages on every input topic at the current tick; returns how many went to /axis_x/command."""
+def _interpolator_reference(path: str):
+    """The reference the interpolator of `cnc run` sends for each tick (it starts at tick 0),
+    ``reference(k) -> (position_m, velocity_m_s)``, and the number of ticks of the program."""
+    config = load_config()
+    program = Program(path, build_interpolator(path, config, load_program(path, config)))
+    program.start_tick = 0
+    return program.reference, program.num_samples
+
+
+def _inject_everywhere(inj: Injector, reference) -> int:
+    """Bad messages on every input topic at the current tick; returns how many went to /axis_x/command.
+
+    The good-looking references carry the interpolator's own values of their ticks: which copy of a
+    tick a reader meets first depends on the load (the niced recorder ran more than 3 500 ticks behind
+    the clock on a CI machine, and the analysis of its bag takes the first copy it holds, as the nodes
+    do), so each reader refuses exactly one of the two and the run stays the engine's whatever the
+    order. Copies of other values must not be taken: the commands and the feedback stamped ahead
+    show that."""
     k = inj.tick
     nan = math.nan
     bad_joint_states = [
@@ -155,7 +155,8 @@ def _inject_everywhere(inj: Injector) -> int:
     for tick in (k - 100, k + FUTURE_TICKS):
         inj.joint_state("/axis_x/command", tick, ["x"], (), (), (0.5,))
         inj.joint_state("/drive/feedback", tick, ["x", "y"], (0.01, 0.01), (1.0, 1.0))
-        inj.joint_state("/cnc/reference", max(tick, 0) - 50, ["x", "y"], (0.02, 0.02), (0.0, 0.0))
+        position, velocity = reference(max(tick, 0) - 50)
+        inj.joint_state("/cnc/reference", max(tick, 0) - 50, ["x", "y"], position, velocity)
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = tick_to_stamp(tick, PERIOD_NS)
         inj.publisher(Clock, "/clock").publish(clock)
@@ -185,22 +186,19 @@ FUTURE_TICKS = 3000
 def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_the_engine(program):
     domain = 171
     expected = Engine(load_config(), program, STRATEGY).run().summary()
+    reference, reference_ticks = _interpolator_reference(program)
     inj = Injector(domain)
-    inj.follow_reference()
     for name in ("/axis_x/command", "/drive/feedback", "/cnc/reference", "/drive/true_state", "/clock"):
         inj.publisher(JointState if name != "/clock" else Clock, name)  # matched while the graph starts
     proc = cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
     try:
         assert inj.spin_until(lambda: _started(inj), 120.0), "the graph did not start"
         assert all(p.get_subscription_count() > 0 for p in inj.pubs.values())
-        # The future reference (k + FUTURE_TICKS - 50) must meet the interpolator's own, already there, to
-        # be refused as "again": a reference the interpolator has not sent yet would be taken (first wins).
-        assert inj.spin_until(
-            lambda: inj.tick >= MID_RUN_TICK and inj.reference_tick >= inj.tick + FUTURE_TICKS + 500, 60.0
-        ), (inj.tick, inj.reference_tick)
-        inj.spin_until(lambda: False, 0.2)  # the servos and the monitor have those references too
-        assert inj.reference_tick >= inj.tick + FUTURE_TICKS, (inj.tick, inj.reference_tick)
-        to_plant = _inject_everywhere(inj)
+        assert inj.spin_until(lambda: inj.tick >= MID_RUN_TICK, 60.0), inj.tick
+        # The interpolator sends the reference of the future copy's tick too (its copy is then refused,
+        # or the interpolator's): the program runs on past it.
+        assert inj.tick + FUTURE_TICKS < reference_ticks, (inj.tick, reference_ticks)
+        to_plant = _inject_everywhere(inj, reference)
         out, err = proc.communicate(timeout=120)
         inj.spin_until(lambda: False, 0.5)  # the last /diagnostics
     finally:
@@ -221,6 +219,7 @@ def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_t
         for key in ("/drive/feedback non-finite", "/drive/feedback length", "/drive/feedback name"):
             assert int(counts.get(key, 0)) == 1, (servo, counts)
         assert int(counts.get("/drive/feedback stamp", 0)) == 2, (servo, counts)
+        assert int(counts.get("/cnc/reference stamp", 0)) == 2, (servo, counts)  # one copy of each tick
         assert (
             int(counts.get("/cnc/reference non-finite", 0)) + int(counts.get("/cnc/reference name", 0)) >= 1
         )

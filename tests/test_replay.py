@@ -161,6 +161,10 @@ def test_rate_scales_the_recorded_intervals(tmp_path, rate):
         replay = _replay(TIMING_DOMAIN, tmp_path, *args)
         assert graph.spin_until(lambda: len(got) == 21 or replay.poll() is not None, 60.0)
         assert graph.spin_until(lambda: len(got) == 21, 10.0), replay.tail()
+        # The replay leaves before the driver does: a reader's participant deleted while the replay's
+        # own was being deleted once kept the replay in FastDDS's deletion livelock for minutes.
+        assert graph.spin_until(lambda: replay.poll() is not None, 30.0), replay.tail()
+        assert replay.returncode == 0, replay.output()
     finally:
         graph.close()
     assert [m.data for _, m in got] == [f"/probe_a {i}" for i in range(21)]

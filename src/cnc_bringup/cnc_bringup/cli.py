@@ -424,6 +424,7 @@ def _error_kinds() -> dict[type[Exception], str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.as_program = argv is None  # a command line, not a caller in its own process (a test)
     signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.run(args)
