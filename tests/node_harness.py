@@ -109,12 +109,25 @@ class Witness:
             self.kill_when = None
             self.at_kill = (dict(self.recorder_counts), self.latest_tick)
 
-    def kill_recorder_when_it_holds(self, pid: int, feedback: int, timeout_s: float = 240.0) -> None:
-        """SIGKILL ``pid`` on the first progress report of at least ``feedback`` /drive/feedback messages."""
+    def kill_recorder_when_it_holds(
+        self, pid: int, feedback: int, run: subprocess.Popen, timeout_s: float = 240.0
+    ) -> None:
+        """SIGKILL ``pid`` on the first progress report of at least ``feedback`` /drive/feedback messages;
+        fail with its stderr should the ``cnc run`` process ``run`` end first."""
         self.kill_when = (pid, feedback)
         deadline = time.monotonic() + timeout_s
         while self.at_kill is None:
-            assert time.monotonic() < deadline, f"the recorder never held {feedback} ticks"
+            if run.poll() is not None:
+                self.kill_when = None
+                _, err = run.communicate()
+                raise AssertionError(
+                    f"cnc run exited {run.returncode} before the recorder held {feedback} "
+                    f"ticks (it said {self.recorder_counts}):\n{err}"
+                )
+            assert time.monotonic() < deadline, (
+                f"the recorder never held {feedback} ticks in {timeout_s:.0f} s "
+                f"(it said {self.recorder_counts}; this witness saw {self.counts})"
+            )
             time.sleep(0.01)
 
     def wait_plant_published(self, feedback: int, timeout_s: float = 240.0) -> str:

@@ -170,8 +170,13 @@ def program(tmp_path):
     return str(path)
 
 
-def _started(inj: Injector) -> bool:
-    return inj.tick >= 0
+def _wait_mid_run(inj: Injector, proc) -> None:
+    """Spin until the graph's clock reaches MID_RUN_TICK; fail with `cnc run`'s stderr if it exits."""
+    reached = inj.spin_until(lambda: inj.tick >= MID_RUN_TICK or proc.poll() is not None, 120.0)
+    if proc.poll() is not None:
+        _, err = proc.communicate()
+        pytest.fail(f"cnc run exited {proc.returncode} before tick {MID_RUN_TICK} (seen: {inj.tick}):\n{err}")
+    assert reached, f"the graph's /clock did not reach tick {MID_RUN_TICK} in 120 s (seen: {inj.tick})"
 
 
 #: Injections wait for this tick: mid-run, past the start-up, whose first ticks stand still now and then
@@ -192,9 +197,8 @@ def test_bad_input_on_every_topic_is_rejected_counted_and_the_run_completes_as_t
         inj.publisher(JointState if name != "/clock" else Clock, name)  # matched while the graph starts
     proc = cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
     try:
-        assert inj.spin_until(lambda: _started(inj), 120.0), "the graph did not start"
+        _wait_mid_run(inj, proc)
         assert all(p.get_subscription_count() > 0 for p in inj.pubs.values())
-        assert inj.spin_until(lambda: inj.tick >= MID_RUN_TICK, 60.0), inj.tick
         # The interpolator sends the reference of the future copy's tick too (its copy is then refused,
         # or the interpolator's): the program runs on past it.
         assert inj.tick + FUTURE_TICKS < reference_ticks, (inj.tick, reference_ticks)
@@ -235,7 +239,7 @@ def test_a_tick_whose_only_command_was_rejected_stops_the_run_safely_within_2_s(
     inj.publisher(JointState, "/axis_x/command")
     proc = cnc_run(domain, "--path", program, "--strategy", STRATEGY, "--json")
     try:
-        assert inj.spin_until(lambda: inj.tick >= MID_RUN_TICK, 120.0), "the graph did not start"
+        _wait_mid_run(inj, proc)
         servo_x = [
             pid
             for pid in domain_processes(domain)

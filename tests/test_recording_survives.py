@@ -71,7 +71,7 @@ def test_sigkill_of_the_recorder_loses_at_most_100_ms(tmp_path, monkeypatch, see
     witness = Witness(domain)
     proc = cnc_run(domain, *CIRCLE, "--record", str(record), tmpdir=tmp_path)
     try:
-        witness.kill_recorder_when_it_holds(_wait_for_node(domain, proc, "recorder"), kill_at)
+        witness.kill_recorder_when_it_holds(_wait_for_node(domain, proc, "recorder"), kill_at, proc)
         code, err = _finish(proc)
     finally:
         witness.close()
