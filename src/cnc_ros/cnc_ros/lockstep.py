@@ -48,6 +48,11 @@ class LockstepShutdown(Exception):  # noqa: N818 - not an error: a request to st
     """The context was shut down (Ctrl-C, SIGTERM, ``rclpy.shutdown``) while waiting."""
 
 
+#: Signal guard conditions (and their executors) left registered at a signal's shutdown: see
+#: :meth:`LockstepWaitSet.close`.
+_KEPT_UNTIL_EXIT: list = []
+
+
 class LockstepWaitSet:
     """One wait set over fixed subscriptions (+ the node's services), reused for every wait.
 
@@ -95,7 +100,16 @@ class LockstepWaitSet:
         gc.freeze()
 
     def close(self) -> None:
-        """Release the signal guard condition (the wait set itself is freed with this object)."""
+        """Release the signal guard condition (the wait set itself is freed with this object).
+
+        Not once the context is shut down (a signal, the process about to end): rclpy's signal thread may
+        still be triggering the registered guard conditions, and unregistering one frees the list it
+        walks (a plant died of SIGSEGV in ``unregister_sigint_guard_condition`` right after its SIGINT,
+        on a CI machine). Then the guard condition, and the executor that holds another, are kept
+        registered until the process ends."""
+        if not self.context.ok():
+            _KEPT_UNTIL_EXIT.append((self._sigint_gc, self.executor))
+            return
         with contextlib.suppress(Exception):  # already gone at shutdown
             self._sigint_gc.destroy()
 

@@ -9,6 +9,7 @@ import time
 import pytest
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int64
@@ -117,6 +118,25 @@ def test_shutdown_raises(context):
     context.shutdown()
     with pytest.raises(LockstepShutdown):
         loop.dispatch(0.1)
+
+
+def test_a_loop_closed_after_the_shutdown_leaves_its_signal_guard_conditions_registered(context):
+    import cnc_ros.lockstep as lockstep
+
+    _, b, _, sub, _ = _pair(context)
+    with LockstepWaitSet(b, [sub]) as open_loop:
+        pass  # closed while the context runs: its guard condition is released
+    with pytest.raises(InvalidHandle):
+        open_loop._sigint_gc.trigger()
+    kept = len(lockstep._KEPT_UNTIL_EXIT)
+    with pytest.raises(LockstepShutdown), LockstepWaitSet(b, [sub]) as loop:
+        context.shutdown()
+        loop.dispatch(0.1)
+    # rclpy's signal thread may still walk the list of registered guard conditions, which unregistering
+    # one frees: both the loop's and its executor's stay registered, referenced until the process ends.
+    assert lockstep._KEPT_UNTIL_EXIT[kept:] == [(loop._sigint_gc, loop.executor)]
+    loop._sigint_gc.trigger()  # still a valid, registered handle
+    assert loop.executor._sigint_gc is not None
 
 
 def test_shutdown_from_another_thread_in_the_middle_of_a_dispatch_raises_lockstep_shutdown(context):
