@@ -140,6 +140,8 @@ class GraphRunner:
     #: A failed run's error says how long each node took to stop when all of them took longer; a good
     #: run keeps the node logs when one of them took longer.
     SLOW_STOP_S = 1.0
+    #: In a failing run, seconds a node's teardown may hold back the next node's SIGINT (stop_all).
+    FAILING_NEXT_AFTER_S = 0.25
 
     def __init__(
         self,
@@ -177,7 +179,7 @@ class GraphRunner:
         log = workdir / f"{name}.log"
         self.processes.append(NodeProcess(command, self.domain_id, name=name, log_path=log, nice=nice))
 
-    def stop_all(self) -> None:
+    def stop_all(self, failing: bool = False) -> None:
         """Stop every node, one at a time: SIGINT to the plant, then to each other node, then to the
         recorder (last, so that it drains what the others sent); then SIGTERM and SIGKILL for a process
         still running after its grace period.
@@ -189,11 +191,21 @@ class GraphRunner:
         publisher in 2 of 200 runs of ``bench/shutdown_loop.py`` while its readers were being destroyed.
         Alone, a node's goodbye meets no other one. Each node also bounds its own teardown
         (:func:`cnc_ros.process.bound_the_teardown`).
+
+        When the run is ``failing`` (a node died: `cnc run` must exit within 2 s), a node still in its
+        teardown ``FAILING_NEXT_AFTER_S`` after its SIGINT no longer holds back the next one's: on a CI
+        machine, once the plant was killed, the monitor or a servo took 1.9-2.0 s in its participant's
+        deletion (FastDDS's interprocess locks time out after 1 s; one the killed plant held would do
+        that), and the run exited 2.3-2.4 s after the death.
         """
         plant = [p for p in self.processes if p.name == "plant"]
         recorder = [p for p in self.processes if p.name == "recorder"]
         nodes = [p for p in self.processes if p not in plant and p not in recorder]
-        stop_processes([[p] for p in plant + nodes + recorder], grace_s=self.GRACE_S)
+        stop_processes(
+            [[p] for p in plant + nodes + recorder],
+            grace_s=self.GRACE_S,
+            next_after_s=self.FAILING_NEXT_AFTER_S if failing else None,
+        )
 
     def run(self) -> GraphRun:
         """Start the graph, run the program, stop the graph, and report.
@@ -282,7 +294,7 @@ class GraphRunner:
             raise
         finally:
             self._moments["stopping"] = time.monotonic()
-            self.stop_all()
+            self.stop_all(failing=isinstance(sys.exc_info()[1], GraphError))
             self._moments["stopped"] = time.monotonic()
             if watcher is not None:
                 watcher.destroy()

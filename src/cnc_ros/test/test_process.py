@@ -155,6 +155,35 @@ def test_a_process_deaf_to_sigint_and_sigterm_has_its_stacks_in_its_log_before_i
     assert "blocked_in_teardown" in report, report
 
 
+#: A process whose teardown after SIGINT takes 1 s, then exits 0.
+_SLOW_TEARDOWN = (
+    "import signal, sys, time\n"
+    "signal.signal(signal.SIGINT, lambda *_: (time.sleep(1.0), sys.exit(0)))\n"
+    "print('up', flush=True)\n"
+    "time.sleep(120)\n"
+)
+
+
+@pytest.mark.parametrize("next_after_s", [None, 0.1])
+def test_a_slow_teardown_holds_back_the_next_signal_only_up_to_next_after_s(next_after_s):
+    from cnc_ros.harness import NodeProcess, stop_processes
+
+    procs = [
+        NodeProcess([sys.executable, "-c", _SLOW_TEARDOWN], DOMAIN_ID, name=f"slow{i}") for i in range(3)
+    ]
+    for proc in procs:
+        _started(proc, "up")
+    started = time.monotonic()
+    stop_processes([[p] for p in procs], grace_s=5.0, next_after_s=next_after_s)
+    took_s = time.monotonic() - started
+    assert [p.returncode for p in procs] == [0, 0, 0] and all(p.ended_by == "SIGINT" for p in procs)
+    gaps = [b.signalled_at - a.signalled_at for a, b in zip(procs, procs[1:], strict=False)]
+    if next_after_s is None:  # one after another: each signal waits for the exit before it
+        assert all(g >= 1.0 for g in gaps) and took_s >= 3.0, (gaps, took_s)
+    else:  # each teardown overlaps the next ones: 1 s and the two steps, not 3 s
+        assert all(next_after_s <= g < 0.6 for g in gaps) and took_s < 2.2, (gaps, took_s)
+
+
 def test_a_teardown_that_outlasts_its_report_time_writes_the_stacks_of_its_threads():
     from cnc_ros.harness import NodeProcess
 
