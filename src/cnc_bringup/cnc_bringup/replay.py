@@ -267,7 +267,7 @@ def _play(args, topics: list, messages: list[tuple[int, str, bytes]], clock_qos)
     finally:
         # Everything is published and acknowledged: a FastDDS deletion livelock (cnc_ros.process) met
         # here while a reader's participant left at the same moment kept a replay busy for minutes.
-        if getattr(args, "as_program", False):  # never a SIGALRM into a caller's process
+        if args.as_program:  # never a SIGALRM into a caller's process (cnc_bringup.cli.main)
             bound_the_teardown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -280,13 +280,11 @@ def stop_processes(
 
     With ``next_after_s``, a group still running that long after its signal keeps its ``grace_s`` but no
     longer holds back the next group's signal."""
-    signalled: list[tuple[NodeProcess, float]] = []
     for group in groups:
         _signal_and_wait(group, first_signal, grace_s if next_after_s is None else min(grace_s, next_after_s))
-        signalled += [(p, time.monotonic()) for p in group]
-    for proc, at in signalled:
+    for proc in (p for group in groups for p in group if p.poll() is None):  # each signalled, so timed
         with contextlib.suppress(subprocess.TimeoutExpired):
-            proc.wait(timeout=max(0.0, at + grace_s - time.monotonic()))
+            proc.wait(timeout=max(0.0, proc.signalled_at + grace_s - time.monotonic()))
     for sig, grace in ((signal.SIGTERM, term_grace_s), (signal.SIGKILL, kill_grace_s)):
         left = [p for group in groups for p in group if p.poll() is None]
         if not left:
