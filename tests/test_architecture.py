@@ -166,9 +166,6 @@ def test_no_dead_code():
 MAX_FUNCTION_LINES = 60
 #: Longest node module: a node declares from the schema, wires the contract and calls its core.
 MAX_NODE_MODULE_LINES = 250
-#: The plant is the one lifecycle node: its six transition callbacks (on_configure ... on_shutdown, each
-#: a call of drive_plant_sim.lifecycle and a log line) come on top.
-LIFECYCLE_CALLBACK_LINES = 35
 
 
 def _package_modules() -> list[Path]:
@@ -181,9 +178,7 @@ def test_node_modules_are_adapters():
     long = {
         str(p.relative_to(REPO)): n
         for p in nodes
-        if (n := len(p.read_text().splitlines()))
-        > MAX_NODE_MODULE_LINES
-        + LIFECYCLE_CALLBACK_LINES * ("class PlantNode(LifecycleNode)" in p.read_text())
+        if (n := len(p.read_text().splitlines())) > MAX_NODE_MODULE_LINES
     }
     assert not long, f"node modules over {MAX_NODE_MODULE_LINES} lines: {long}"
 

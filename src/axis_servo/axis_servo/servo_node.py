@@ -24,7 +24,6 @@ import sys
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -40,7 +39,7 @@ from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_arr
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet, call_service
 from cnc_ros.parameters import accept_updates, declare_node_parameters
-from cnc_ros.process import bound_the_teardown, init_node_process, node_main
+from cnc_ros.process import end_node_process, init_node_process, node_main
 from cnc_ros.wire import JointStateEncoder
 
 __all__ = ["EXIT_FAULT", "EXIT_USAGE", "ServoNode", "main"]
@@ -239,10 +238,7 @@ def main(args: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException, LockstepShutdown):
         code = EXIT_FAULT if node is not None and node.fault else 0
     finally:
-        if node is not None:
-            bound_the_teardown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        end_node_process(node)
     return code
 
 

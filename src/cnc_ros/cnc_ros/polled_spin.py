@@ -25,7 +25,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-from cnc_ros.process import bound_the_teardown
+from cnc_ros.process import end_node_process
 
 __all__ = ["POLL_BATCH", "run_polled_node", "spin_polled", "spin_ready_callbacks", "take_all", "take_queued"]
 
@@ -186,11 +186,7 @@ def run_polled_node(
         print(f"{name}: {exc}", file=sys.stderr)
         return 2
     finally:
-        if node is not None:
-            if teardown is not None:
-                teardown(node)
-            bound_the_teardown()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        if node is not None and teardown is not None:
+            teardown(node)
+        end_node_process(node)
     return 0

@@ -27,10 +27,13 @@ import signal
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn, TypeVar
+from typing import TYPE_CHECKING, NoReturn, TypeVar
 
 import rclpy
 from rclpy.signals import SignalHandlerOptions
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 __all__ = [
     "DDS_PROFILE",
@@ -42,6 +45,7 @@ __all__ = [
     "TEARDOWN_SIGNAL",
     "bound_the_teardown",
     "die_with_parent",
+    "end_node_process",
     "exit_at_once",
     "init_node_process",
     "node_main",
@@ -133,6 +137,15 @@ def bound_the_teardown(report_s: float = TEARDOWN_REPORT_S, deadline_s: float = 
     faulthandler.dump_traceback_later(report_s, exit=False)
     signal.signal(TEARDOWN_SIGNAL, signal.SIG_DFL)
     signal.setitimer(signal.ITIMER_REAL, deadline_s)
+
+
+def end_node_process(node: Node | None) -> None:
+    """A node process's last step: bound the teardown (:func:`bound_the_teardown`), destroy ``node``
+    (None: it was never built) and shut rclpy down, whatever state a fault or a signal left it in."""
+    if node is not None:
+        bound_the_teardown()
+        node.destroy_node()
+    rclpy.try_shutdown()
 
 
 def exit_at_once(code: int) -> NoReturn:

@@ -87,6 +87,18 @@ class PlantLifecycle:
             switch_amplifiers(self.enable, self.plant, "stop")
         self.active = False
 
+    def tick_signals(self) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
+        """What a tick publishes, per axis in stepping order: the encoder position (m) and tachometer
+        (rad/s) of the feedback; the true position (m), velocity (rad/s) and disturbance torque (N·m)."""
+        drives = self.drives
+        return (
+            [d.measured_position_mm * 1e-3 for d in drives],
+            [d.measured_velocity_rad_s for d in drives],
+            [d.true_position_mm * 1e-3 for d in drives],
+            [d.true_velocity_rad_s for d in drives],
+            [d.disturbance_torque_nm for d in drives],
+        )
+
     def request(self, event: str) -> tuple[str | None, str | None]:
         """An enable request (:data:`drive_plant_sim.enable.SERVICES`' events, or ``fault``):
         (why refused or None, what changed or None)."""

@@ -1,11 +1,9 @@
 """ROS 2 node "plant": the feed drives of every axis, the owner of /clock and of the lockstep tick.
 
-Contract: docs/node_graph.md. Tick k: publish ``/drive/feedback``, ``/clock``, ``/drive/true_state`` of k;
-with u(k) of every axis in (lockstep) or at the next wall-timer tick, step over [k·Ts, (k+1)·Ts). After
-``ticks`` ticks the final ``/clock`` and ``/diagnostics`` go out, then it idles. A lifecycle node (what
-each transition does: :mod:`drive_plant_sim.lifecycle`); amplifier enable: ``~/estop``, ``~/reset``,
-``~/start``, ``~/disable_amplifiers`` (a servo's trip; std_srvs/Trigger). Cores: ``.build``, ``.ticking``,
-``.enable``, ``.lifecycle``; the process: :mod:`drive_plant_sim.plant_process`."""
+Contract: docs/node_graph.md. Tick k: ``/drive/feedback``, ``/clock``, ``/drive/true_state`` of k; with
+u(k) of every axis in (lockstep) or at the next wall-timer tick, a step over [k·Ts, (k+1)·Ts); after
+``ticks`` ticks the final ``/clock`` and ``/diagnostics``. A lifecycle node; amplifier enable: ``~/estop``,
+``~/reset``, ``~/start``, ``~/disable_amplifiers`` (std_srvs/Trigger). Run loops: :mod:`.plant_process`."""
 
 from __future__ import annotations
 
@@ -31,7 +29,7 @@ from cnc_ros.wire import JointStateEncoder, encode_clock
 from drive_plant_sim.build import configured_drive_plant, initial_positions_mm
 from drive_plant_sim.enable import SERVICES
 from drive_plant_sim.lifecycle import PlantLifecycle
-from drive_plant_sim.ticking import RecorderBackpressure, StartGate, WallClockTicks, tick_book
+from drive_plant_sim.ticking import StartGate, recorder_backpressure, tick_book
 
 __all__ = ["EXIT_FAULT", "PlantNode"]
 
@@ -48,8 +46,7 @@ class PlantNode(LifecycleNode):
         self.axes = config.axis_names
         self.clock_mode = run["clock_mode"]
         self.autostart = run["autostart"]
-        self.sample_period_s = config.sample_period_s
-        self.period_ns = period_ns(config.sample_period_s)
+        self.sample_period_s, self.period_ns = config.sample_period_s, period_ns(config.sample_period_s)
         # Checked now, whatever the lifecycle does later: a bad parameter is exit 2 at once.
         initial_mm = initial_positions_mm(self.axes, run["initial_positions_m"])
         self.machine = PlantLifecycle(partial(configured_drive_plant, config, run, initial_mm))
@@ -60,34 +57,22 @@ class PlantNode(LifecycleNode):
         self.clock_pub = self._publisher(Clock, "/clock")
         self.true_pub = self._publisher(JointState, "/drive/true_state")
         self.diag_pub = self._publisher(DiagnosticArray, "/diagnostics")  # latched: late readers get it too
-        # Serialized messages (cnc_ros.wire): rclpy's message conversions cost more than the plant's step.
-        qos, command = reader_qos("/axis_{axis}/command"), partial(axis_topic, "/axis_{axis}/command")
+        command = "/axis_{axis}/command"
         self.command_subs = [
-            self.create_subscription(JointState, command(a), partial(self._on_command, a), qos, raw=True)
-            for a in self.axes
+            self._raw_reader(JointState, command, partial(self._on_command, a), a) for a in self.axes
         ]
-        # Lockstep only: a wall clock does not wait for anybody.
         per_tick = [t for t, spec in contract_topics(self.axes).items() if spec.per_tick]
-        lag = run["recorder_max_lag_ticks"] if self.clock_mode == "lockstep" else 0
-        self.recorder = RecorderBackpressure(per_tick, lag, run["peer_timeout_s"])
-        self.tick_held = False  #: the current tick waits for the recorder (run_lockstep publishes it)
-        self.progress_sub = self.create_subscription(
-            String,
-            "/recorder/progress",
-            self._on_recorder_progress,
-            reader_qos("/recorder/progress"),
-            raw=True,
-        )
+        self.recorder = recorder_backpressure(per_tick, self.clock_mode, run)
+        self.progress_sub = self._raw_reader(String, "/recorder/progress", self._on_recorder_progress)
         stamp = lambda: tick_to_stamp(self.book.tick, self.period_ns)  # noqa: E731
         self.rejected = RejectedInputs(self.get_logger(), self.diag_pub, "plant", "drive_plant_sim", stamp)
         self._feedback_encoder = JointStateEncoder(self.axes, *[len(self.axes)] * 2, 0)
         self._true_encoder = JointStateEncoder(self.axes, *[len(self.axes)] * 3)
-        self.fault, self._run_started, self._wall_timer = None, 0.0, None  # fault: str | None
+        # fault: None or why; tick_held: the tick waits for the recorder (run_lockstep publishes it)
+        self.fault, self.tick_held, self.run_started_s = None, False, 0.0
         for name, event in SERVICES.items():
             self.create_service(Trigger, f"~/{name}", partial(self.on_enable_event, event))
         self.servo_amplifiers = AmplifierStateLink(self, self.axes)
-        # Under a plain executor: starts the ticks, then watches the peers (main()'s fast loop does both).
-        self._poll_timer = self.create_timer(0.02, self._poll)
         settings = ", ".join(f"{k} {run[k]}" for k in ("seed", "ticks", "clock_mode", "cutting"))
         self.get_logger().info(f"axes {list(self.axes)}, {settings}; waiting for {self.gate.describe()}")
 
@@ -121,9 +106,9 @@ class PlantNode(LifecycleNode):
         if self.book.started and not self.book.finished:
             self.book.stop()
             self.tick_held = False
-            wall_s = time.perf_counter() - self._run_started
             self.get_logger().warn(f"lifecycle shutdown: run interrupted at tick {self.book.tick}")
-            values = {"ticks": str(self.book.tick), "wall_s": repr(wall_s), "interrupted": "true"}
+            wall_s = repr(time.perf_counter() - self.run_started_s)
+            values = {"ticks": str(self.book.tick), "wall_s": wall_s, "interrupted": "true"}
             self.publish_diagnostic(DiagnosticStatus.WARN, "run interrupted", values)
         return TransitionCallbackReturn.SUCCESS
 
@@ -144,50 +129,40 @@ class PlantNode(LifecycleNode):
     def _publisher(self, msg_type: type, name: str):
         return self.create_publisher(msg_type, name, topic(name).qos)
 
+    def _raw_reader(self, msg_type: type, name: str, callback, axis: str | None = None):
+        """A reader of serialized messages (cnc_ros.wire) of ``name`` (a per-axis one: of ``axis``):
+        rclpy's message conversions cost more than the plant's step."""
+        concrete = axis_topic(name, axis) if axis else name
+        return self.create_subscription(msg_type, concrete, callback, reader_qos(name), raw=True)
+
     def ready_to_start(self) -> bool:
         """Active, every peer matched for the settle time; what is missing is logged; fault on timeout."""
         if not self.machine.active:
             return False
         readers = self.feedback_pub.get_subscription_count(), self.true_pub.get_subscription_count()
         publishers = {a: s.get_publisher_count() for a, s in zip(self.axes, self.command_subs, strict=True)}
-        missing = self.gate.missing(*readers, publishers)
-        now_s = time.monotonic()
-        ready, report = self.gate.poll(missing, now_s)
+        ready, report, fault = self.gate.check(*readers, publishers, time.monotonic())
         if report:
             self.get_logger().info(report)
-        if not ready and self.gate.timed_out(now_s):
-            self.set_fault("peers not matched within startup_timeout_s: " + "; ".join(missing))
+        if fault:
+            self.set_fault(fault)
         return ready
 
-    def _poll(self) -> None:
-        if self.fault or self.book.started and isinstance(self.book, WallClockTicks):
-            self._poll_timer.cancel()
-        elif not self.book.started and self.ready_to_start():
-            self.start()
-        elif reason := self.book.overdue():
-            self.set_fault(reason)
-
     def start(self) -> None:
-        """Publish tick 0 (lockstep) or start the wall timer."""
+        """Start the run: in lockstep tick 0 goes out now (on the wall clock, at the first timer tick)."""
         self.book.start()
-        self._run_started = time.perf_counter()
+        self.run_started_s = time.perf_counter()
         self.get_logger().info("peers matched: starting at tick 0")
-        if self.clock_mode == "wall":
-            self._wall_timer = self.create_timer(self.sample_period_s, self._on_wall_tick)
-        else:
-            self._publish_tick()
+        if self.clock_mode == "lockstep":
+            self.publish_tick()
 
-    def _publish_tick(self) -> None:
+    def publish_tick(self) -> None:
+        """The current tick's feedback, /clock and true state."""
         sec, nanosec = tick_to_stamp(self.book.tick, self.period_ns)
-        drives = self.machine.drives
-        encoder_m = [d.measured_position_mm * 1e-3 for d in drives]
-        tach_rad_s = [d.measured_velocity_rad_s for d in drives]
+        encoder_m, tach_rad_s, true_m, true_rad_s, disturbance_nm = self.machine.tick_signals()
         # The feedback first: the servos compute u(k) while the plant publishes the rest of tick k.
         self.feedback_pub.publish(self._feedback_encoder.encode(sec, nanosec, encoder_m, tach_rad_s, ()))
         self.clock_pub.publish(encode_clock(sec, nanosec))
-        true_m = [d.true_position_mm * 1e-3 for d in drives]
-        true_rad_s = [d.true_velocity_rad_s for d in drives]
-        disturbance_nm = [d.disturbance_torque_nm for d in drives]
         self.true_pub.publish(self._true_encoder.encode(sec, nanosec, true_m, true_rad_s, disturbance_nm))
 
     def _on_command(self, axis: str, data: bytes) -> None:
@@ -203,7 +178,7 @@ class PlantNode(LifecycleNode):
         if problem := self.book.offer(axis, tick, effort[0]):
             self.rejected.reject(f"/axis_{axis}/command", "stamp", problem)
         elif self.book.due():
-            self._advance()
+            self.advance()
 
     def _on_recorder_progress(self, data: bytes) -> None:
         try:
@@ -217,29 +192,20 @@ class PlantNode(LifecycleNode):
         """Publish the tick held back for the recorder (by :mod:`drive_plant_sim.plant_process`)."""
         self.tick_held = False
         self.book.resume()
-        self._publish_tick()
+        self.publish_tick()
 
-    def _on_wall_tick(self) -> None:
-        if self.book.finished or self.fault:
-            self._wall_timer.cancel()
-        elif not self.book.on_timer(time.perf_counter_ns()):
-            self._publish_tick()  # tick 0
-        elif reason := self.book.overdue():  # a silent servo: hold, amplifiers off
-            self.set_fault(reason)
-        else:
-            self._advance()
-
-    def _advance(self) -> None:
+    def advance(self) -> None:
+        """Step the drives over the current tick with the commands in; publish the next tick or end."""
         self.servo_amplifiers.tell(self.machine.enable.amplifiers_enabled)  # what u(k) met, before k + 1
         self.machine.plant.step(self.book.advance())
         if not self.book.finished:
             if self.recorder.holds_back(self.book.tick):
                 self.tick_held = True  # published by the lockstep loop once the recorder caught up
             else:
-                self._publish_tick()
+                self.publish_tick()
             return
         self.clock_pub.publish(encode_clock(*tick_to_stamp(self.book.tick, self.period_ns)))
-        wall_s = time.perf_counter() - self._run_started
+        wall_s = time.perf_counter() - self.run_started_s
         self.get_logger().info(f"finished after {self.book.tick} ticks in {wall_s:.3f} s")
         if self.clock_mode == "wall":
             self.report_wall(wall_s)
@@ -250,10 +216,10 @@ class PlantNode(LifecycleNode):
 
     def report_wall(self, wall_s: float) -> None:
         """Log and publish the wall-clock statistics (deadline misses make it a WARN)."""
-        stats = {**self.book.statistics(), "wall_s": wall_s}
-        self.get_logger().info("wall-clock timing: " + ", ".join(f"{k} {v:.4g}" for k, v in stats.items()))
-        level = DiagnosticStatus.OK if stats["deadline_misses"] == 0 else DiagnosticStatus.WARN
-        self.publish_diagnostic(level, "wall-clock timing", {k: f"{v:.6g}" for k, v in stats.items()})
+        line, on_time, values = self.book.report(wall_s)
+        self.get_logger().info(line)
+        level = DiagnosticStatus.OK if on_time else DiagnosticStatus.WARN
+        self.publish_diagnostic(level, "wall-clock timing", values)
 
     def publish_diagnostic(self, level: int, message: str, values: Mapping[str, str], name="plant") -> None:
         stamp = tick_to_stamp(self.book.tick, self.period_ns)

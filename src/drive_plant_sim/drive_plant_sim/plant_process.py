@@ -18,10 +18,10 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from cnc_ros.diagnostics import DiagnosticStatus
 from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet
-from cnc_ros.process import bound_the_teardown, init_node_process, node_main
+from cnc_ros.process import end_node_process, init_node_process, node_main
 from drive_plant_sim.plant_node import EXIT_FAULT, PlantNode
 
-__all__ = ["main", "run_lockstep", "start_lifecycle"]
+__all__ = ["main", "run_lockstep", "run_wall_clock", "start_lifecycle"]
 
 
 def start_lifecycle(node: PlantNode) -> str | None:
@@ -46,7 +46,6 @@ def _wait_for_the_recorder(node: PlantNode, loop: LockstepWaitSet) -> None:
 
 def run_lockstep(node: PlantNode) -> int:
     """The fast loop (lockstep mode): returns the exit code."""
-    node._poll_timer.cancel()
     book = node.book
     with LockstepWaitSet(node, [*node.command_subs, node.progress_sub]) as loop:
         loop.spin_until(lambda: node.ready_to_start() or node.fault is not None, None, poll_s=0.02)
@@ -70,6 +69,37 @@ def run_lockstep(node: PlantNode) -> int:
             loop.dispatch(1.0)
 
 
+def run_wall_clock(node: PlantNode, start_poll_s: float = 0.02) -> int:
+    """A plain executor (wall-clock mode): the start gate polled every ``start_poll_s``, then a timer
+    of one sample period applies the newest commands (a silent servo: hold, amplifiers off); returns the
+    exit code."""
+    book = node.book
+
+    def on_tick() -> None:
+        if book.finished or node.fault:
+            tick_timer.cancel()
+        elif not book.on_timer(time.perf_counter_ns()):
+            node.publish_tick()  # tick 0
+        elif reason := book.overdue():
+            node.set_fault(reason)
+        else:
+            node.advance()
+
+    def poll_start() -> None:
+        if node.fault or node.ready_to_start():
+            start_timer.cancel()
+            if not node.fault:
+                node.start()
+                tick_timer.reset()
+
+    tick_timer = node.create_timer(node.sample_period_s, on_tick, autostart=False)
+    start_timer = node.create_timer(start_poll_s, poll_start)
+    while rclpy.ok() and not node.fault:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    time.sleep(0.2 * bool(node.fault))  # the fault's /diagnostics get the time to go out
+    return EXIT_FAULT if node.fault else 0
+
+
 @node_main
 def main(args: Sequence[str] | None = None) -> int:
     """``plant --ros-args ...``: exit code 0, 2 (bad parameters, one line on stderr) or 3 (fault)."""
@@ -79,25 +109,16 @@ def main(args: Sequence[str] | None = None) -> int:
         node = PlantNode()
         if node.autostart and (problem := start_lifecycle(node)):
             raise ValueError(problem)
-        if node.clock_mode == "lockstep":
-            code = run_lockstep(node)
-        else:  # a plain executor: the wall timer drives the ticks
-            while rclpy.ok() and not node.fault:
-                rclpy.spin_once(node, timeout_sec=0.1)
-            code = EXIT_FAULT if node.fault else 0
-            time.sleep(0.2 * bool(node.fault))  # the fault's /diagnostics get the time to go out
+        code = run_lockstep(node) if node.clock_mode == "lockstep" else run_wall_clock(node)
     except (KeyboardInterrupt, ExternalShutdownException, LockstepShutdown):
         code = EXIT_FAULT if node is not None and node.fault else 0
     except ValueError as exc:
         print(f"plant: {exc}", file=sys.stderr)
         code = 2
     finally:
-        if node is not None:
-            if node.clock_mode == "wall" and node.book.started and not node.book.finished:
-                node.report_wall(time.perf_counter() - node._run_started)
-            bound_the_teardown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        if node is not None and node.clock_mode == "wall" and node.book.started and not node.book.finished:
+            node.report_wall(time.perf_counter() - node.run_started_s)
+        end_node_process(node)
     return code
 
 

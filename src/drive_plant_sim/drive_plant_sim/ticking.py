@@ -116,6 +116,22 @@ class StartGate:
             self._matched_since_s = now_s
         return now_s - self._matched_since_s >= self.settle_s, None
 
+    def check(
+        self,
+        feedback_readers: int,
+        true_state_readers: int,
+        command_publishers: Mapping[str, int],
+        now_s: float,
+    ) -> tuple[bool, str | None, str | None]:
+        """:meth:`missing` and :meth:`poll` at ``now_s``, and :meth:`timed_out`: (tick 0 may go out, a
+        line to log or None, the fault of a start-up timeout or None)."""
+        missing = self.missing(feedback_readers, true_state_readers, command_publishers)
+        ready, report = self.poll(missing, now_s)
+        fault = None
+        if not ready and self.timed_out(now_s):
+            fault = "peers not matched within startup_timeout_s: " + "; ".join(missing)
+        return ready, report, fault
+
     def timed_out(self, now_s: float) -> bool:
         """A peer has been missing for longer than ``startup_timeout_s`` (never when it is 0)."""
         return (
@@ -315,6 +331,15 @@ class RecorderBackpressure:
         )
 
 
+def recorder_backpressure(
+    per_tick: Sequence[str], clock_mode: str, run: Mapping[str, Any]
+) -> RecorderBackpressure:
+    """The plant's wait for its recorder, from its run parameters (``recorder_max_lag_ticks``,
+    ``peer_timeout_s`` as the silence); in lockstep only: a wall clock does not wait for anybody."""
+    lag = run["recorder_max_lag_ticks"] if clock_mode == "lockstep" else 0
+    return RecorderBackpressure(per_tick, lag, run["peer_timeout_s"])
+
+
 class WallClockTicks:
     """Wall clock: each timer tick applies the newest command of every axis; a late one is a miss.
 
@@ -414,6 +439,13 @@ class WallClockTicks:
         """End the run at the current tick (a shutdown before ``ticks``): no further step."""
         self.clear()
         self.finished = self.started
+
+    def report(self, wall_s: float) -> tuple[str, bool, dict[str, str]]:
+        """The run's :meth:`statistics` with ``wall_s``: (a log line, no deadline missed, the values as
+        text for /diagnostics)."""
+        stats = {**self.statistics(), "wall_s": wall_s}
+        line = "wall-clock timing: " + ", ".join(f"{k} {v:.4g}" for k, v in stats.items())
+        return line, stats["deadline_misses"] == 0, {k: f"{v:.6g}" for k, v in stats.items()}
 
     def statistics(self) -> dict[str, float]:
         """Ticks, commands, deadline misses (all and per axis), tick-period percentiles and maximum (ms)."""

@@ -291,3 +291,17 @@ def test_a_recorder_whose_counts_stand_still_is_given_up_once_and_zero_never_wai
     off = RecorderBackpressure(TOPICS, 0, 10.0)
     off.on_progress({"/drive/feedback": 0}, {"/drive/feedback": 1})
     assert not off.holds_back(10**6)
+
+
+def test_start_gate_check_is_missing_poll_and_timeout_in_one():
+    gate = StartGate(("x", "y"), 0, startup_timeout_s=5.0, settle_s=0.25)
+    ready, report, fault = gate.check(1, 0, {"x": 1, "y": 0}, 0.0)
+    assert (ready, fault) == (False, None)
+    assert report.endswith("missing /drive/feedback readers 1/2; a publisher of /axis_y/command (axis y)")
+    ready, report, fault = gate.check(1, 0, {"x": 1, "y": 0}, 5.5)
+    assert not ready and fault == (
+        "peers not matched within startup_timeout_s: /drive/feedback readers 1/2; "
+        "a publisher of /axis_y/command (axis y)"
+    )
+    assert gate.check(2, 0, {"x": 1, "y": 1}, 6.0) == (False, None, None)  # matched: the settle time runs
+    assert gate.check(2, 0, {"x": 1, "y": 1}, 6.25) == (True, None, None)
