@@ -23,7 +23,8 @@ RUN = ("circle", "zpetc+ppc+dc+ffric")
 SEED = 3
 
 
-def _read(path):
+def read_bag(path):
+    """({topic: (schema, encoding, channel metadata)}, {topic: [(log time, payload), ...]}) of a bag."""
     topics, messages = {}, {}
     with open(path, "rb") as f:
         reader = make_reader(f)
@@ -49,7 +50,7 @@ def bags(tmp_path_factory):
 
 def test_same_topics_types_qos_and_per_tick_payloads(bags):
     _, run_bag, sim_bag = bags
-    (run_topics, run_msgs), (sim_topics, sim_msgs) = _read(run_bag), _read(sim_bag)
+    (run_topics, run_msgs), (sim_topics, sim_msgs) = read_bag(run_bag), read_bag(sim_bag)
     assert run_topics == sim_topics
     for topic in run_msgs:
         if topic != "/diagnostics":  # the plant's closing status holds the wall time

@@ -10,9 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_graph_bag_equals_sim_bag import read_bag
 
 from cnc_bringup.engine import Engine
 from cnc_bringup.graph import GraphRunner
+from cnc_bringup.sim_record import record_engine_run
 from cnc_core.config import load_config
 from cnc_ros.harness import domain_processes
 
@@ -42,14 +44,28 @@ def engraving_runs(tmp_path_factory):
     finally:
         runner.stop_all()
     servos = [p.name for p in runner.processes if p.name.startswith("servo_")]
-    engine = Engine(config, ENGRAVING, "zpetc+ppc+dc+ffric", seed=5).run()
-    return graph, servos, engine
+    engine = Engine(config, ENGRAVING, "zpetc+ppc+dc+ffric", seed=5)
+    result = engine.run()
+    record_engine_run(engine, result, out / "sim.mcap", wall_s=1.0)
+    return graph, servos, result
 
 
 def test_three_servo_processes_and_nothing_left(engraving_runs):
     _, servos, _ = engraving_runs
     assert sorted(servos) == ["servo_x", "servo_y", "servo_z"]
     assert domain_processes(DOMAIN) == []
+
+
+def test_the_sim_bag_of_the_xyz_machine_equals_the_graph_bag(engraving_runs):
+    """`cnc sim --record` writes what the graph's nodes publish, z included (issue #10, point 1)."""
+    graph, _, _ = engraving_runs
+    (run_topics, run_msgs), (sim_topics, sim_msgs) = (
+        read_bag(p) for p in (graph.recording, graph.recording.with_name("sim.mcap"))
+    )
+    assert run_topics == sim_topics and "/axis_z/command" in run_topics
+    for topic in run_msgs:
+        if topic != "/diagnostics":  # the plant's closing status holds the wall time
+            assert run_msgs[topic] == sim_msgs[topic], topic
 
 
 def test_the_xyz_graph_equals_the_engine_bit_for_bit(engraving_runs):

@@ -13,7 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         (os.path.join("share", PACKAGE), ["package.xml"]),
-        (os.path.join("share", PACKAGE, "config"), glob("config/*.yaml")),
+        (os.path.join("share", PACKAGE, "config"), glob("config/*.yaml") + glob("config/*.json")),
         (os.path.join("share", PACKAGE, "launch"), glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],

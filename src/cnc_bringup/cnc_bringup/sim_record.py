@@ -27,13 +27,14 @@ import json
 from pathlib import Path
 
 from cnc_core.parameters import RUN_PARAMETERS
+from cnc_core.plan import path_axes
 from cnc_core.timebase import period_ns, tick_to_stamp
 from cnc_interpolator.lookahead import Program, ReferenceStream
 from cnc_ros.contract import contract_topics
 from cnc_ros.wire import JointStateEncoder, encode_clock, encode_vector3_stamped
 from contour_monitor.log_order import LogOrder
 from contour_monitor.mcap_writer import Ros2McapWriter, offered_qos_yaml
-from contour_monitor.monitor_core import PATH_AXES, MonitorCore
+from contour_monitor.monitor_core import MonitorCore
 from contour_monitor.run_metadata import RUN_METADATA_NAME, run_metadata
 
 from .engine import Engine, RunResult
@@ -126,7 +127,8 @@ def _write_reference(out: _Messages, engine: Engine, result: RunResult, period: 
         run["autostart"].default,
     )
     out.unstamped("/cnc/program_info", _serialized(String(data=json.dumps(stream.info()))))
-    encoder = JointStateEncoder(PATH_AXES, len(PATH_AXES), len(PATH_AXES), 0)
+    axes = path_axes(engine.config)  # the interpolator node's: z too on a machine with z
+    encoder = JointStateEncoder(axes, len(axes), len(axes), 0)
     for clock_tick in range(-1, result.ticks + 1):
         for k in stream.due(clock_tick):
             position, velocity = stream.program.reference(k)
@@ -158,13 +160,14 @@ def _write_monitor(
     core.set_program(stream.info())
     for k in range(stream.next_tick):
         position, _ = stream.program.reference(k)
-        core.add_reference(k, (position[0] * 1e3, position[1] * 1e3))
-    xy = [result.axes.index(a) for a in PATH_AXES]
+        core.add_reference(k, tuple([v * 1e3 for v in position]))
+    # What the monitor node reads: the positions of its path axes, by name, from the plant's messages.
+    index = [result.axes.index(a) for a in core.axes]
     fb_m, true_m = result.record.published_m["feedback"].tolist(), result.record.published_m["true"].tolist()
-    tracking_enc = JointStateEncoder(PATH_AXES, len(PATH_AXES), 0, 0)
+    tracking_enc = JointStateEncoder(core.axes, len(core.axes), 0, 0)
     for k in range(result.ticks):
-        core.add_feedback(k, (fb_m[k][xy[0]] * 1e3, fb_m[k][xy[1]] * 1e3))
-        core.add_true_state(k, (true_m[k][xy[0]] * 1e3, true_m[k][xy[1]] * 1e3))
+        core.add_feedback(k, tuple([fb_m[k][i] * 1e3 for i in index]))
+        core.add_true_state(k, tuple([true_m[k][i] * 1e3 for i in index]))
         for e in core.process():
             sec, nanosec = tick_to_stamp(e.tick, period)
             t = e.tick * period
