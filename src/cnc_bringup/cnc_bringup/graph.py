@@ -27,13 +27,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mcap.writer import MCAP0_MAGIC as MCAP_MAGIC
 
 from axis_servo.following_error import first_trip
 from cnc_core.config import MachineConfig
 from cnc_core.parameters import RUN_PARAMETERS
 from cnc_interpolator.lookahead import last_tick_allowed
 from cnc_ros.contract import axis_topic, contract_topics, read_recorder_progress
-from cnc_ros.harness import NodeProcess, find_executable, stop_processes
+from cnc_ros.harness import NodeProcess, find_executable, stop_processes, stop_processes_within
 from cnc_ros.process import TEARDOWN_DEADLINE_S, TEARDOWN_SIGNAL
 
 from .engine import prepare_run
@@ -140,8 +141,11 @@ class GraphRunner:
     #: A failed run's error says how long each node took to stop when all of them took longer; a good
     #: run keeps the node logs when one of them took longer.
     SLOW_STOP_S = 1.0
-    #: In a failing run, seconds a node's teardown may hold back the next node's SIGINT (stop_all).
+    #: In a failing run (stop_all): seconds a node's teardown may hold back the next node's SIGINT, and
+    #: seconds after the first SIGINT from which a node still running is SIGKILLed (the recorder once its
+    #: file is closed).
     FAILING_NEXT_AFTER_S = 0.25
+    FAILING_KILL_AFTER_S = 0.75
 
     def __init__(
         self,
@@ -164,6 +168,8 @@ class GraphRunner:
         self.progress = progress
         self.domain_id = pick_domain_id() if domain_id is None else domain_id
         self.processes: list[NodeProcess] = []
+        self.killed_in_teardown: list[str] = []  #: nodes a failing run's bounded stop had to SIGKILL
+        self._recording: Path | None = None  #: the file the recorder writes (``record`` or the run's own)
         self._moments: dict[str, float] = {}
         self.cpu_us_per_tick: dict[str, float] = {}
 
@@ -173,11 +179,18 @@ class GraphRunner:
             command = [find_executable(exe, package), *args]
         except FileNotFoundError as exc:
             raise GraphError(str(exc)) from None
-        # The lockstep's critical path is plant -> servos -> plant; the nodes that only have to keep up
-        # yield the CPU to it (two cores, six processes: otherwise a servo waits for a time slice).
-        nice = self.BACKGROUND_NICENESS if kind in self.BACKGROUND else None
         log = workdir / f"{name}.log"
-        self.processes.append(NodeProcess(command, self.domain_id, name=name, log_path=log, nice=nice))
+        self.processes.append(NodeProcess(command, self.domain_id, name=name, log_path=log))
+
+    def _background_nice(self, nice: int) -> None:
+        """The nice value of the nodes off the critical path (:attr:`BACKGROUND`). The lockstep's critical
+        path is plant -> servos -> plant; the nodes that only have to keep up yield the CPU to it while
+        it ticks (two cores, six processes: otherwise a servo waits for a time slice). Not before, nor
+        after: niced 19 on a loaded host, a node took 0.7-1.4 s of its own start-up, or of its death by
+        SIGKILL (the kernel's exit runs in the dying process's time slices), to be seen gone."""
+        for p in self.processes:
+            if p.name in self.BACKGROUND:
+                p.renice(nice)
 
     def stop_all(self, failing: bool = False) -> None:
         """Stop every node, one at a time: SIGINT to the plant, then to each other node, then to the
@@ -192,20 +205,44 @@ class GraphRunner:
         Alone, a node's goodbye meets no other one. Each node also bounds its own teardown
         (:func:`cnc_ros.process.bound_the_teardown`).
 
-        When the run is ``failing`` (a node died: `cnc run` must exit within 2 s), a node still in its
-        teardown ``FAILING_NEXT_AFTER_S`` after its SIGINT no longer holds back the next one's: on a CI
-        machine, once the plant was killed, the monitor or a servo took 1.9-2.0 s in its participant's
-        deletion (FastDDS's interprocess locks time out after 1 s; one the killed plant held would do
-        that), and the run exited 2.3-2.4 s after the death.
+        When the run is ``failing`` (a node died: `cnc run` must exit within 2 s), the stop is bounded
+        (:func:`cnc_ros.harness.stop_processes_within`): a node still in its teardown
+        ``FAILING_NEXT_AFTER_S`` after its SIGINT no longer holds back the next one's, and from
+        ``FAILING_KILL_AFTER_S`` after the first SIGINT a node still running is SIGKILLed, the recorder
+        once its file is closed (its footer written). After a node's SIGKILL, the others' DDS teardown
+        can wait 2-3 s: on the CI machine the monitor, the interpolator, a servo and the recorder all
+        ended together 3.0 s after their SIGINTs, as if each waited out a lock the killed node held
+        (FastDDS's interprocess locks time out after 1 s). What they owed was published by then; the
+        names of the nodes killed so go into the run's error (:attr:`killed_in_teardown`).
         """
+        self._background_nice(0)  # their teardown is the run's end now (a lower value may be refused)
         plant = [p for p in self.processes if p.name == "plant"]
         recorder = [p for p in self.processes if p.name == "recorder"]
         nodes = [p for p in self.processes if p not in plant and p not in recorder]
-        stop_processes(
-            [[p] for p in plant + nodes + recorder],
+        if not failing:
+            stop_processes([[p] for p in plant + nodes + recorder], grace_s=self.GRACE_S)
+            return
+        killed = stop_processes_within(
+            [plant, nodes, recorder],
+            self.FAILING_KILL_AFTER_S,
+            may_kill=lambda p: p.name != "recorder" or self._recording_closed(),
+            next_after_s=self.FAILING_NEXT_AFTER_S,
             grace_s=self.GRACE_S,
-            next_after_s=self.FAILING_NEXT_AFTER_S if failing else None,
         )
+        self.killed_in_teardown = [p.name for p in killed]
+
+    def _recording_closed(self) -> bool:
+        """The ``--record`` file (or the run's own) ends with the MCAP magic: the recorder wrote its footer,
+        or it never opened one."""
+        path = self._recording
+        if path is None or not path.exists():
+            return True
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            if f.tell() < 2 * len(MCAP_MAGIC):
+                return False
+            f.seek(-len(MCAP_MAGIC), os.SEEK_END)
+            return f.read() == MCAP_MAGIC
 
     def run(self) -> GraphRun:
         """Start the graph, run the program, stop the graph, and report.
@@ -243,12 +280,18 @@ class GraphRunner:
         return {p.name: round(p.stop_s, 3) for p in sorted(stopped, key=lambda p: p.signalled_at)}
 
     def _slow_stop(self) -> str:
-        """After a failed run: a line on the graph's stop when it took longer than ``SLOW_STOP_S``."""
-        at = self._moments
-        if "stopped" not in at or at["stopped"] - at["stopping"] <= self.SLOW_STOP_S:
-            return ""
-        each = _stop_times(self.node_stop_s())
-        return f"stopping the graph took {at['stopped'] - at['stopping']:.1f} s ({each})\n"
+        """After a failed run: a line on the graph's stop when it took longer than ``SLOW_STOP_S``, and
+        one naming the nodes its bounded stop SIGKILLed."""
+        at, out = self._moments, ""
+        if "stopped" in at and at["stopped"] - at["stopping"] > self.SLOW_STOP_S:
+            each = _stop_times(self.node_stop_s())
+            out = f"stopping the graph took {at['stopped'] - at['stopping']:.1f} s ({each})\n"
+        if self.killed_in_teardown:
+            out += (
+                f"still in their teardown {self.FAILING_KILL_AFTER_S:g} s after the stop began, "
+                f"SIGKILLed: {', '.join(self.killed_in_teardown)}\n"
+            )
+        return out
 
     def _what_was_recorded(self) -> str:
         """After a failed run: a line on the ``--record`` file (kept up to the fault, or never opened)."""
@@ -260,7 +303,7 @@ class GraphRunner:
 
     def _run(self, workdir: Path) -> GraphRun:
         self._moments = {"launch": time.monotonic()}  #: monotonic seconds of the run's stages
-        recording = self.record if self.record is not None else workdir / "run.mcap"
+        recording = self._recording = self.record if self.record is not None else workdir / "run.mcap"
         if recording.exists():
             raise GraphError(f"{recording} exists: refusing to overwrite a recording")
         options = RunOptions(
@@ -323,6 +366,7 @@ class GraphRunner:
         # are recorded.
         self._start("plant", "plant", ros, workdir)
         self._wait_for_recorder(watcher, [*publishers_before_the_plant(axes), *PLANT_PUBLISHED])
+        self._background_nice(self.BACKGROUND_NICENESS)
         self._activate_plant(watcher)
 
     def _interrupt_the_run(self, watcher: _ProgressWatcher) -> None:

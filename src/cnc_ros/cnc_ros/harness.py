@@ -46,6 +46,7 @@ __all__ = [
     "node_processes",
     "spin_until",
     "stop_processes",
+    "stop_processes_within",
 ]
 
 #: Where the node executables of an editable install are: beside this Python (the .venv).
@@ -101,8 +102,6 @@ class NodeProcess:
         File that receives stdout and stderr; a pipe, read by :meth:`output`, when None.
     cwd
         Its working directory (default: the caller's).
-    nice
-        Its nice value (None: the caller's).
     """
 
     def __init__(
@@ -113,7 +112,6 @@ class NodeProcess:
         name: str | None = None,
         log_path: Path | None = None,
         cwd: Path | None = None,
-        nice: int | None = None,
     ) -> None:
         self.name = name or Path(args[0]).name
         self.log_path = log_path
@@ -138,13 +136,26 @@ class NodeProcess:
             # critical path nothing (measured: 0.71x -> 0.93x real time, median of 5 each).
             process_group=0,
         )
-        if nice is not None:
-            with contextlib.suppress(OSError):
-                os.setpriority(os.PRIO_PROCESS, self.p.pid, nice)
 
     @property
     def pid(self) -> int:
         return self.p.pid
+
+    def renice(self, nice: int) -> bool:
+        """Give every thread of the process the nice value ``nice`` (Linux schedules threads: a
+        process's value is its threads'); False when the process is gone or may not be given it (a
+        lower value needs CAP_SYS_NICE)."""
+        try:
+            threads = os.listdir(f"/proc/{self.p.pid}/task")
+        except OSError:
+            return False
+        done = True
+        for tid in threads:
+            try:
+                os.setpriority(os.PRIO_PROCESS, int(tid), nice)
+            except OSError:  # the thread ended meanwhile, or no permission
+                done = False
+        return done
 
     @property
     def returncode(self) -> int | None:
@@ -273,18 +284,11 @@ def stop_processes(
     grace_s: float = 10.0,
     term_grace_s: float = TERM_GRACE_S,
     kill_grace_s: float = KILL_GRACE_S,
-    next_after_s: float | None = None,
 ) -> None:
     """Stop every process: ``first_signal`` to each group in turn (all of a group at once, each group
-    given ``grace_s`` to exit), then SIGTERM and SIGKILL to those still running.
-
-    With ``next_after_s``, a group still running that long after its signal keeps its ``grace_s`` but no
-    longer holds back the next group's signal."""
+    given ``grace_s`` to exit), then SIGTERM and SIGKILL to those still running."""
     for group in groups:
-        _signal_and_wait(group, first_signal, grace_s if next_after_s is None else min(grace_s, next_after_s))
-    for proc in (p for group in groups for p in group if p.poll() is None):  # each signalled, so timed
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            proc.wait(timeout=max(0.0, proc.signalled_at + grace_s - time.monotonic()))
+        _signal_and_wait(group, first_signal, grace_s)
     for sig, grace in ((signal.SIGTERM, term_grace_s), (signal.SIGKILL, kill_grace_s)):
         left = [p for group in groups for p in group if p.poll() is None]
         if not left:
@@ -293,6 +297,49 @@ def stop_processes(
             for p in left:
                 p.dump_stacks()
         _signal_and_wait(left, sig, grace)
+
+
+def stop_processes_within(
+    groups: Sequence[Sequence[NodeProcess]],
+    kill_after_s: float,
+    *,
+    may_kill: Callable[[NodeProcess], bool] = lambda proc: True,
+    next_after_s: float = 0.25,
+    grace_s: float = 10.0,
+    poll_s: float = 0.01,
+) -> list[NodeProcess]:
+    """Stop every process in bounded time (a failing run); return those it had to SIGKILL.
+
+    SIGINT to each group in turn: the next group once this one has exited, or ``next_after_s`` after
+    its signal. ``kill_after_s`` after the first SIGINT every group has had its SIGINT, and a process
+    still running is SIGKILLed as soon as ``may_kill(proc)`` holds (what it owes is done: a recorder's
+    file is closed), ``grace_s`` after its own SIGINT in any case. No SIGTERM between: a process still
+    running then is in native code (its DDS teardown), which SIGTERM does not reach either.
+    """
+    pending = [list(g) for g in groups]
+    killed_at: dict[NodeProcess, float] = {}
+    started = group_at = time.monotonic()
+    group: list[NodeProcess] = []
+    while True:
+        now = time.monotonic()
+        while pending and (
+            all(p.poll() is not None for p in group)
+            or now - group_at >= next_after_s
+            or now - started >= kill_after_s
+        ):
+            group, group_at = pending.pop(0), now
+            for proc in group:
+                proc.send_signal(signal.SIGINT)
+        alive = [p for g in groups for p in g if p.poll() is None]
+        if not pending and all(now - killed_at.get(p, now) >= KILL_GRACE_S for p in alive):
+            return list(killed_at)  # every process gone, or SIGKILLed and past hope
+        for proc in alive:
+            if proc in killed_at or proc.signalled_at is None:
+                continue
+            if now - proc.signalled_at >= grace_s or (now - started >= kill_after_s and may_kill(proc)):
+                proc.send_signal(signal.SIGKILL)
+                killed_at[proc] = now
+        time.sleep(poll_s)
 
 
 def spin_until(executor, condition: Callable[[], bool], timeout: float, poll_s: float = 0.05) -> bool:

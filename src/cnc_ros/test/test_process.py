@@ -164,8 +164,7 @@ _SLOW_TEARDOWN = (
 )
 
 
-@pytest.mark.parametrize("next_after_s", [None, 0.1])
-def test_a_slow_teardown_holds_back_the_next_signal_only_up_to_next_after_s(next_after_s):
+def test_a_slow_teardown_holds_back_the_next_signal():
     from cnc_ros.harness import NodeProcess, stop_processes
 
     procs = [
@@ -174,14 +173,69 @@ def test_a_slow_teardown_holds_back_the_next_signal_only_up_to_next_after_s(next
     for proc in procs:
         _started(proc, "up")
     started = time.monotonic()
-    stop_processes([[p] for p in procs], grace_s=5.0, next_after_s=next_after_s)
+    stop_processes([[p] for p in procs], grace_s=5.0)
     took_s = time.monotonic() - started
     assert [p.returncode for p in procs] == [0, 0, 0] and all(p.ended_by == "SIGINT" for p in procs)
     gaps = [b.signalled_at - a.signalled_at for a, b in zip(procs, procs[1:], strict=False)]
-    if next_after_s is None:  # one after another: each signal waits for the exit before it
-        assert all(g >= 1.0 for g in gaps) and took_s >= 3.0, (gaps, took_s)
-    else:  # each teardown overlaps the next ones: 1 s and the two steps, not 3 s
-        assert all(next_after_s <= g < 0.6 for g in gaps) and took_s < 2.2, (gaps, took_s)
+    assert all(g >= 1.0 for g in gaps) and took_s >= 3.0, (gaps, took_s)  # each waits for the exit before
+
+
+def _teardown(on_sigint: str) -> str:
+    """A process that prints "up", and on SIGINT runs the expression ``on_sigint``."""
+    return (
+        "import signal, sys, time\n"
+        f"signal.signal(signal.SIGINT, lambda *_: {on_sigint})\n"
+        "print('up', flush=True)\n"
+        "time.sleep(120)\n"
+    )
+
+
+@contextlib.contextmanager
+def _processes(scripts):
+    from cnc_ros.harness import NodeProcess, stop_processes
+
+    procs = [NodeProcess([sys.executable, "-c", s], DOMAIN_ID, name=f"p{i}") for i, s in enumerate(scripts)]
+    try:
+        for proc in procs:
+            _started(proc, "up")
+        yield procs
+    finally:
+        stop_processes([procs], first_signal=signal.SIGKILL, grace_s=5.0)
+
+
+def test_a_bounded_stop_signals_in_turn_and_kills_what_outlasts_it(tmp_path):
+    from cnc_ros.harness import stop_processes_within
+
+    closed = tmp_path / "closed"
+    stuck = _teardown("time.sleep(60)")
+    # The third closes its file (creates it) 0.8 s into its teardown, then hangs as well.
+    closing = _teardown(f"(time.sleep(0.8), open({str(closed)!r}, 'w').close(), time.sleep(60))")
+    with _processes([stuck, stuck, closing]) as procs:
+        started = time.monotonic()
+        killed = stop_processes_within(
+            [[procs[0]], [procs[1]], [procs[2]]],
+            0.6,
+            may_kill=lambda p: p is not procs[2] or closed.exists(),
+            next_after_s=0.1,
+            grace_s=20.0,
+        )
+        took_s = time.monotonic() - started
+    gaps = [b.signalled_at - a.signalled_at for a, b in zip(procs, procs[1:], strict=False)]
+    assert all(0.1 <= g < 0.5 for g in gaps), gaps  # the next SIGINT did not wait for the exit
+    assert killed == procs and [p.returncode for p in procs] == [-signal.SIGKILL] * 3
+    gone_s = [p.exit_seen_at - started for p in procs]
+    assert all(0.6 <= s < 2.0 for s in gone_s[:2]), gone_s  # at the bound, not at the 20 s grace
+    assert gone_s[2] >= procs[2].signalled_at - started + 0.8, gone_s  # only once its file was closed
+    assert took_s < 4.0, took_s
+
+
+def test_a_bounded_stop_of_processes_that_exit_kills_none():
+    from cnc_ros.harness import stop_processes_within
+
+    with _processes([_teardown("(time.sleep(0.05), sys.exit(0))")] * 3) as procs:
+        killed = stop_processes_within([[procs[0]], procs[1:]], 5.0, next_after_s=2.0)
+    assert killed == [] and [p.returncode for p in procs] == [0, 0, 0]
+    assert procs[1].signalled_at - procs[0].signalled_at < 1.0  # the next group as soon as one exited
 
 
 def test_a_teardown_that_outlasts_its_report_time_writes_the_stacks_of_its_threads():
@@ -252,3 +306,26 @@ def test_nodes_default_to_the_shipped_dds_profile_with_a_100_ms_heartbeat_and_ke
             [sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=60
         )
         assert done.stdout.strip() == expected, done.stderr
+
+
+def _thread_nices(pid: int) -> list[int]:
+    """The nice value of each thread, from /proc (field 19 of its stat, after the command's parentheses)."""
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+        out.append(int(stat.rsplit(")", 1)[1].split()[16]))
+    return out
+
+
+def test_renice_reaches_every_thread():
+    script = (
+        "import threading, time\n"
+        "threading.Thread(target=time.sleep, args=(60,), daemon=True).start()\n"
+        "print('up', flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    with _processes([script]) as (proc,):
+        before = _thread_nices(proc.pid)
+        assert len(before) == 2 and set(before) == {os.getpriority(os.PRIO_PROCESS, 0)}
+        assert proc.renice(before[0] + 7)
+        assert _thread_nices(proc.pid) == [before[0] + 7] * 2
