@@ -163,8 +163,12 @@ def test_an_arc_in_g18_and_g19_is_a_segment_of_the_path(tmp_path, xyz):
     np.testing.assert_allclose(yz.point_at(yz.length), [0, 10, 0], atol=1e-12)
 
 
-def test_the_xyz_machine_runs_a_program_with_z_through_cnc_sim(capsys):
-    code = main(["sim", "--config", str(XYZ_MACHINE), "--json", "--path", str(PROGRAMS / "hole_pattern.ngc")])
+@pytest.mark.parametrize("name", ["hole_pattern.ngc", "engraved_text.ngc", "helical_bore.ngc"])
+def test_the_xyz_machine_runs_each_program_with_z_through_cnc_sim(capsys, name):
+    code = main(["sim", "--config", str(XYZ_MACHINE), "--json", "--path", str(PROGRAMS / name)])
     assert code == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out["tracking_error_um"]) == {"x", "y", "z"}
+    # The 3-D contour error is a distance to the path: at most the largest tracking vector's length.
+    tracking_max = math.sqrt(sum(out["tracking_error_um"][a]["max"] ** 2 for a in "xyz"))
+    assert 0 < out["contour_error_um"]["max"] <= tracking_max

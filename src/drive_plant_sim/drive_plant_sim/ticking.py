@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -142,7 +143,28 @@ class StartGate:
         )
 
 
-class LockstepTicks:
+class _TickBook:
+    """What both tick books keep: the axes, the ticks to run (0: until shut down), the current tick,
+    whether the run has started and finished, and the commands received."""
+
+    def __init__(self, axes: Sequence[str], ticks: int) -> None:
+        self.axes = tuple(axes)
+        self.ticks = ticks
+        self.tick = 0
+        self.started = False
+        self.finished = False
+        self.commands_received = 0
+
+    def clear(self) -> None:
+        raise NotImplementedError
+
+    def stop(self) -> None:
+        """End the run at the current tick (a shutdown before ``ticks``): no further step."""
+        self.clear()
+        self.finished = self.started
+
+
+class LockstepTicks(_TickBook):
     """Lockstep: tick k advances when u(k) of every axis is in; ``ticks`` ticks, then finished.
 
     Parameters
@@ -164,14 +186,9 @@ class LockstepTicks:
         peer_timeout_s: float,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        self.axes = tuple(axes)
-        self.ticks = ticks
+        super().__init__(axes, ticks)
         self.peer_timeout_s = peer_timeout_s
         self._clock = clock
-        self.tick = 0
-        self.started = False
-        self.finished = False
-        self.commands_received = 0
         self._commands: dict[str, float] = {}
         self._rejected: dict[str, tuple[float, str]] = {}  #: axis -> (when, why) its command was refused
         self._progress_s = 0.0
@@ -257,12 +274,8 @@ class LockstepTicks:
         """Forget the commands held (the plant faulted and holds)."""
         self._commands, self._rejected = {}, {}
 
-    def stop(self) -> None:
-        """End the run at the current tick (a shutdown before ``ticks``): no further step."""
-        self.clear()
-        self.finished = self.started
 
-
+@dataclass
 class RecorderBackpressure:
     """Whether the lockstep must wait for a recorder before it publishes tick k.
 
@@ -290,21 +303,19 @@ class RecorderBackpressure:
         Seconds of a monotonic clock.
     """
 
-    def __init__(
-        self,
-        topics: Sequence[str],
-        max_lag_ticks: int,
-        silence_s: float,
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
-        self.topics = tuple(topics)
-        self.max_lag_ticks = int(max_lag_ticks)
-        self.silence_s = float(silence_s)
-        self._clock = clock
-        self.recorded: int | None = None  #: the fewest messages of a per-tick topic the recorder holds
-        self.given_up = False
-        self.waits = 0  #: ticks held back
-        self._changed_s = clock()
+    topics: Sequence[str]
+    max_lag_ticks: int
+    silence_s: float
+    clock: Callable[[], float] = time.monotonic
+    #: the fewest messages of a per-tick topic the recorder holds (None: no report yet)
+    recorded: int | None = field(default=None, init=False)
+    given_up: bool = field(default=False, init=False)
+    waits: int = field(default=0, init=False)  #: ticks held back
+
+    def __post_init__(self) -> None:
+        self.topics = tuple(self.topics)
+        self.max_lag_ticks, self.silence_s = int(self.max_lag_ticks), float(self.silence_s)
+        self._changed_s = self.clock()
 
     def on_progress(self, counts: Mapping[str, int], publishers: Mapping[str, int]) -> None:
         """A ``/recorder/progress``: messages held and publishers matched, per topic. Topics without a
@@ -312,7 +323,7 @@ class RecorderBackpressure:
         held = [int(counts.get(t, 0)) for t in self.topics if publishers.get(t, 0) > 0]
         recorded = min(held) if held else None
         if recorded != self.recorded:
-            self.recorded, self._changed_s = recorded, self._clock()
+            self.recorded, self._changed_s = recorded, self.clock()
 
     def holds_back(self, tick: int) -> bool:
         """Tick ``tick`` must wait: the recorder is more than ``max_lag_ticks`` behind it."""
@@ -322,7 +333,7 @@ class RecorderBackpressure:
 
     def silent(self) -> str | None:
         """Why the recorder is given up (its counts stood still for ``silence_s``), once; else None."""
-        if self.given_up or self.silence_s <= 0 or self._clock() - self._changed_s <= self.silence_s:
+        if self.given_up or self.silence_s <= 0 or self.clock() - self._changed_s <= self.silence_s:
             return None
         self.given_up = True
         return (
@@ -340,7 +351,7 @@ def recorder_backpressure(
     return RecorderBackpressure(per_tick, lag, run["peer_timeout_s"])
 
 
-class WallClockTicks:
+class WallClockTicks(_TickBook):
     """Wall clock: each timer tick applies the newest command of every axis; a late one is a miss.
 
     Parameters
@@ -360,13 +371,8 @@ class WallClockTicks:
     """
 
     def __init__(self, axes: Sequence[str], ticks: int, watchdog_ticks: int = 0) -> None:
-        self.axes = tuple(axes)
-        self.ticks = ticks
+        super().__init__(axes, ticks)
         self.watchdog_ticks = watchdog_ticks
-        self.tick = 0
-        self.started = False
-        self.finished = False
-        self.commands_received = 0
         self.deadline_misses = 0
         self.misses_by_axis = dict.fromkeys(self.axes, 0)
         self._held = dict.fromkeys(self.axes, 0.0)
@@ -434,11 +440,6 @@ class WallClockTicks:
     def clear(self) -> None:
         """Hold zero commands (the plant faulted)."""
         self._held = dict.fromkeys(self.axes, 0.0)
-
-    def stop(self) -> None:
-        """End the run at the current tick (a shutdown before ``ticks``): no further step."""
-        self.clear()
-        self.finished = self.started
 
     def report(self, wall_s: float) -> tuple[str, bool, dict[str, str]]:
         """The run's :meth:`statistics` with ``wall_s``: (a log line, no deadline missed, the values as
