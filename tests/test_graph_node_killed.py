@@ -12,10 +12,13 @@ Measured and asserted: `cnc run` exits with 1 at most 2 s after the SIGKILL, its
 node (`<node> exited early with -9`), no process is left on the domain, and the recording reads back
 (`contour_monitor.analysis.read_recording`) with the plant's ticks from 0 on without a hole; killed
 during start-up before the recorder opened its file, `cnc run` says that no recording was written.
-Killed mid-run, a node other than the recorder leaves a complete MCAP (footer, summary): the runner
-stops the recorder last, and it writes everything it had received. What it had not yet received when
-the graph stopped (a niced recorder lags the plant by up to a few hundred ticks on a loaded host) is
-not waited for: the run is failing, and `cnc run` must exit within 2 s; the test prints that lag.
+Killed mid-run, a node other than the recorder leaves a complete MCAP (footer, summary): the recorder
+writes everything it had received and closes the file, unless its close outlasts the runner's bounded
+stop (GraphRunner.FAILING_RECORDER_KILL_AFTER_S, after a SIGKILL the others' DDS teardown can stall):
+then the runner says the recording is cut short, and it reads so, without a hole. What the recorder
+had not yet received when the graph stopped (niced, it lags the plant by up to a few hundred ticks on
+a loaded host) is not waited for: the run is failing, and `cnc run` must exit within 2 s; the test
+prints that lag.
 The recorder killed mid-run leaves a file without a footer that reads as cut short (how much it may
 lose: test_recording_survives).
 """
@@ -95,6 +98,9 @@ def test_a_node_killed_is_named_within_2_s_and_nothing_recorded_is_lost(tmp_path
     elif name == "recorder":
         assert not recording.complete and any("cut short" in p for p in recording.problems)
         assert n > 0
+    elif "the recording is cut short" in err:  # the recorder's own close outlasted the bounded stop
+        assert not recording.complete and any("cut short" in p for p in recording.problems)
+        print(f"  the recorder was killed before it closed the file: ticks 0..{n - 1} kept")
     else:
         assert recording.complete, recording.problems
         # What the recorder had not yet received when the graph was stopped is not in the bag: printed,

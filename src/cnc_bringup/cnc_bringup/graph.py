@@ -141,11 +141,12 @@ class GraphRunner:
     #: A failed run's error says how long each node took to stop when all of them took longer; a good
     #: run keeps the node logs when one of them took longer.
     SLOW_STOP_S = 1.0
-    #: In a failing run (stop_all): seconds a node's teardown may hold back the next node's SIGINT, and
+    #: In a failing run (stop_all): seconds the plant's teardown may hold back the others' SIGINT;
     #: seconds after the first SIGINT from which a node still running is SIGKILLed (the recorder once its
-    #: file is closed).
+    #: file is closed); and the recorder's own limit, closed or not.
     FAILING_NEXT_AFTER_S = 0.25
-    FAILING_KILL_AFTER_S = 0.75
+    FAILING_KILL_AFTER_S = 0.6
+    FAILING_RECORDER_KILL_AFTER_S = 1.2
 
     def __init__(
         self,
@@ -169,6 +170,7 @@ class GraphRunner:
         self.domain_id = pick_domain_id() if domain_id is None else domain_id
         self.processes: list[NodeProcess] = []
         self.killed_in_teardown: list[str] = []  #: nodes a failing run's bounded stop had to SIGKILL
+        self.recording_cut = False  #: ... the recorder among them, before it had closed its file
         self._recording: Path | None = None  #: the file the recorder writes (``record`` or the run's own)
         self._moments: dict[str, float] = {}
         self.cpu_us_per_tick: dict[str, float] = {}
@@ -206,14 +208,16 @@ class GraphRunner:
         (:func:`cnc_ros.process.bound_the_teardown`).
 
         When the run is ``failing`` (a node died: `cnc run` must exit within 2 s), the stop is bounded
-        (:func:`cnc_ros.harness.stop_processes_within`): a node still in its teardown
-        ``FAILING_NEXT_AFTER_S`` after its SIGINT no longer holds back the next one's, and from
+        (:func:`cnc_ros.harness.stop_processes_within`): SIGINT to the plant, then, once it is gone or
+        ``FAILING_NEXT_AFTER_S`` later, to every other node and the recorder at once; from
         ``FAILING_KILL_AFTER_S`` after the first SIGINT a node still running is SIGKILLed, the recorder
-        once its file is closed (its footer written). After a node's SIGKILL, the others' DDS teardown
-        can wait 2-3 s: on the CI machine the monitor, the interpolator, a servo and the recorder all
-        ended together 3.0 s after their SIGINTs, as if each waited out a lock the killed node held
-        (FastDDS's interprocess locks time out after 1 s). What they owed was published by then; the
-        names of the nodes killed so go into the run's error (:attr:`killed_in_teardown`).
+        once its file is closed (its footer written) or at ``FAILING_RECORDER_KILL_AFTER_S``, when the
+        file is left cut short (still read, up to its last whole chunk). After a node's SIGKILL, the
+        others' DDS teardown can wait 2-3 s: on the CI machine the monitor, the interpolator, a servo and
+        the recorder all ended together 3.0 s after their SIGINTs, and once the recorder took 2 s to
+        close its file; with FastDDS's UDP transport alone (no shared memory) the same was seen here.
+        What the nodes owed was published by then; the names of the nodes killed so go into the run's
+        error (:attr:`killed_in_teardown`, :attr:`recording_cut`).
         """
         self._background_nice(0)  # their teardown is the run's end now (a lower value may be refused)
         plant = [p for p in self.processes if p.name == "plant"]
@@ -222,14 +226,21 @@ class GraphRunner:
         if not failing:
             stop_processes([[p] for p in plant + nodes + recorder], grace_s=self.GRACE_S)
             return
+        began = time.monotonic()
+
+        def may_kill(proc: NodeProcess) -> bool:
+            late = time.monotonic() - began >= self.FAILING_RECORDER_KILL_AFTER_S
+            return proc.name != "recorder" or late or self._recording_closed()
+
         killed = stop_processes_within(
-            [plant, nodes, recorder],
+            [plant, nodes + recorder],
             self.FAILING_KILL_AFTER_S,
-            may_kill=lambda p: p.name != "recorder" or self._recording_closed(),
+            may_kill=may_kill,
             next_after_s=self.FAILING_NEXT_AFTER_S,
             grace_s=self.GRACE_S,
         )
         self.killed_in_teardown = [p.name for p in killed]
+        self.recording_cut = any(p.name == "recorder" for p in killed) and not self._recording_closed()
 
     def _recording_closed(self) -> bool:
         """The ``--record`` file (or the run's own) ends with the MCAP magic: the recorder wrote its footer,
@@ -290,6 +301,11 @@ class GraphRunner:
             out += (
                 f"still in their teardown {self.FAILING_KILL_AFTER_S:g} s after the stop began, "
                 f"SIGKILLed: {', '.join(self.killed_in_teardown)}\n"
+            )
+        if self.recording_cut:
+            out += (
+                f"the recorder had not closed its file {self.FAILING_RECORDER_KILL_AFTER_S:g} s after the "
+                "stop began: the recording is cut short (no footer; read up to its last whole chunk)\n"
             )
         return out
 
