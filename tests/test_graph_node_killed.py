@@ -6,7 +6,7 @@ found among the run's processes by its command line and killed
 - during start-up: 0.5 s after its process appears, while it is still importing or building (for the
   plant: before its first tick);
 - mid-run: once this test's own witness (``node_harness.Witness``) has received the plant's ``/clock``
-  of tick 800 of the circle's 3 200.
+  of tick 800 of the circle's 3 200, in lockstep and in wall-clock mode (``--clock wall``).
 
 Measured and asserted: `cnc run` exits with 1 at most 2 s after the SIGKILL, its error line names the
 node (`<node> exited early with -9`), no process is left on the domain, and the recording reads back
@@ -53,13 +53,14 @@ MID_RUN_TICK = 800
 DETECTION_BOUND_S = 2.0
 
 
-@pytest.mark.parametrize("moment", ["start-up", "mid-run"])
+@pytest.mark.parametrize("moment", ["start-up", "mid-run", "mid-run-wall"])
 @pytest.mark.parametrize("name", list(NODES))
 def test_a_node_killed_is_named_within_2_s_and_nothing_recorded_is_lost(tmp_path, name, moment):
     domain = DOMAINS[name]
     record = tmp_path / "run.mcap"
-    witness = Witness(domain) if moment == "mid-run" else None
-    proc = cnc_run(domain, "--path", "circle", "--record", str(record))
+    witness = Witness(domain) if moment.startswith("mid-run") else None
+    clock = ["--clock", "wall"] if moment.endswith("wall") else []
+    proc = cnc_run(domain, "--path", "circle", *clock, "--record", str(record))
     try:
         deadline = time.monotonic() + 120.0
         while (pid := node_pid(domain, *NODES[name])) is None:
