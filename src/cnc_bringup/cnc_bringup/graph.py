@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import os
 import random
+import resource
 import shutil
 import signal
 import sys
@@ -126,6 +127,10 @@ class GraphRunner:
     #: Nodes off the critical path, and their scheduling priority (nice value).
     BACKGROUND = frozenset({"recorder", "monitor", "interpolator"})
     BACKGROUND_NICENESS = 19
+    #: Whether this process may give its nodes nice 0 again (root, or RLIMIT_NICE of 20): without
+    #: that, the background nodes are not niced at all. The 2 s exit after a node's death comes first:
+    #: niced 19 through a failing stop, a node took 0.7-1.4 s to die beside a CPU hog.
+    background_nice_undone = os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_NICE)[0] >= 20
     #: Seconds without a new tick, once started, after which the run is declared stalled.
     STALL_TIMEOUT_S = 30.0
     #: Seconds to wait, after the last tick, for the recorder to receive everything.
@@ -190,14 +195,16 @@ class GraphRunner:
         it ticks (two cores, six processes: otherwise a servo waits for a time slice). Not before, nor
         after: niced 19 on a loaded host, a node took 0.7-1.4 s of its own start-up, or of its death by
         SIGKILL (the kernel's exit runs in the dying process's time slices), to be seen gone."""
+        if not self.background_nice_undone:
+            return  # niced, they would stay so through a failing run's stop (background_nice_undone)
         for p in self.processes:
             if p.name in self.BACKGROUND:
                 p.renice(nice)
 
     def stop_all(self, failing: bool = False) -> None:
-        """Stop every node, one at a time: SIGINT to the plant, then to each other node, then to the
-        recorder (last, so that it drains what the others sent); then SIGTERM and SIGKILL for a process
-        still running after its grace period.
+        """Stop every node. A good run: one at a time, SIGINT to the plant, then to each other node, then
+        to the recorder (last, so that it drains what the others sent); then SIGTERM and SIGKILL for a
+        process still running after its grace period. A failing run: bounded (below).
 
         One at a time because FastDDS's teardown is not safe against a peer's teardown at the same
         moment. A participant's deletion can livelock while a discovery callback, announcing a peer's
@@ -299,7 +306,7 @@ class GraphRunner:
             out = f"stopping the graph took {at['stopped'] - at['stopping']:.1f} s ({each})\n"
         if self.killed_in_teardown:
             out += (
-                f"still in their teardown {self.FAILING_KILL_AFTER_S:g} s after the stop began, "
+                f"still running {self.FAILING_KILL_AFTER_S:g} s or more after the stop began, "
                 f"SIGKILLed: {', '.join(self.killed_in_teardown)}\n"
             )
         if self.recording_cut:

@@ -6,9 +6,10 @@ or a pipe, the environment's ``ROS_DOMAIN_ID`` set and DDS discovery on localhos
 ends them: SIGINT to each group of processes in turn (a node shuts down cleanly, the recorder last so
 that it drains what the others sent), then SIGTERM and finally SIGKILL to whatever still runs after its
 grace period; each process says which signal ended it (:attr:`NodeProcess.ended_by`). A process about
-to be killed first has its threads' stacks, Python and native, written into its log by ``py-spy dump``
-(when py-spy is installed and may trace it): a node deaf to SIGINT and SIGTERM is blocked in native
-code, and that dump is the evidence of where.
+to be killed there first has its threads' stacks, Python and native, written into its log by ``py-spy
+dump`` (when py-spy is installed and may trace it): a node deaf to SIGINT and SIGTERM is blocked in
+native code, and that dump is the evidence of where. :func:`stop_processes_within` is the bounded stop
+of a failing run: it SIGKILLs without a dump, which would take longer than the bound allows.
 
 For topic-level tests: :func:`node_processes` (a private rclpy context per started node) and
 :class:`NodeGraph` (one driver node, node processes beside it), both stopping every process they
@@ -145,6 +146,8 @@ class NodeProcess:
         """Give every thread of the process the nice value ``nice`` (Linux schedules threads: a
         process's value is its threads'); False when the process is gone or may not be given it (a
         lower value needs CAP_SYS_NICE)."""
+        if self.poll() is not None:  # reaped: its pid may be another process's by now
+            return False
         try:
             threads = os.listdir(f"/proc/{self.p.pid}/task")
         except OSError:
@@ -168,14 +171,16 @@ class NodeProcess:
             self._collect()
         return code
 
-    def send_signal(self, sig: int) -> None:
-        """Send ``sig`` to the process group, if the process still runs."""
-        if self.p.poll() is None:
-            self.ended_by = signal.Signals(sig).name
-            if self.signalled_at is None:
-                self.signalled_at = time.monotonic()
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.p.pid, sig)
+    def send_signal(self, sig: int) -> bool:
+        """Send ``sig`` to the process group, if the process still runs; whether it was sent."""
+        if self.p.poll() is not None:
+            return False
+        self.ended_by = signal.Signals(sig).name
+        if self.signalled_at is None:
+            self.signalled_at = time.monotonic()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.p.pid, sig)
+        return True
 
     def wait(self, timeout: float | None = None) -> int:
         """Wait for the exit and return its code; raises ``subprocess.TimeoutExpired`` after ``timeout``."""
@@ -336,8 +341,8 @@ def stop_processes_within(
         for proc in alive:
             if proc in killed_at or proc.signalled_at is None:
                 continue
-            if now - proc.signalled_at >= grace_s or (now - started >= kill_after_s and may_kill(proc)):
-                proc.send_signal(signal.SIGKILL)
+            due = now - proc.signalled_at >= grace_s or (now - started >= kill_after_s and may_kill(proc))
+            if due and proc.send_signal(signal.SIGKILL):  # not sent: it exited meanwhile
                 killed_at[proc] = now
         time.sleep(poll_s)
 

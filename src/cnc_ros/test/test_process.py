@@ -327,5 +327,8 @@ def test_renice_reaches_every_thread():
     with _processes([script]) as (proc,):
         before = _thread_nices(proc.pid)
         assert len(before) == 2 and set(before) == {os.getpriority(os.PRIO_PROCESS, 0)}
-        assert proc.renice(before[0] + 7)
-        assert _thread_nices(proc.pid) == [before[0] + 7] * 2
+        if before[0] >= 19:
+            pytest.skip("this test runs at nice 19: there is no higher value to give")
+        assert proc.renice(min(before[0] + 7, 19))
+        assert _thread_nices(proc.pid) == [min(before[0] + 7, 19)] * 2
+    assert not proc.renice(0)  # gone: never another process that took its pid
