@@ -34,7 +34,13 @@ from axis_servo.build import axis_controller
 from axis_servo.following_error import TRIP_STATUS_NAME, trip_line, trip_report, trip_values
 from axis_servo.servo_runtime import TickPairing, apply_changes, describe_controller, resolve_axis
 from cnc_core.timebase import period_ns, tick_to_stamp
-from cnc_ros.contract import AMPLIFIERS_SERVICE, BACKGROUND_READER_DEPTH, axis_topic, reader_qos, topic
+from cnc_ros.contract import (
+    AMPLIFIERS_SERVICE,
+    BACKGROUND_READER_DEPTH,
+    axis_topic,
+    serialized_reader,
+    topic,
+)
 from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_array
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet, call_service
@@ -73,13 +79,10 @@ class ServoNode(Node):
         self.tripped_at: int | None = None
         # Serialized messages both ways (cnc_ros.wire): rclpy's message conversions cost more
         # per tick than the controller. The reference reader keeps the whole lookahead a late match gets.
-        qos = reader_qos(_REFERENCE, BACKGROUND_READER_DEPTH)
-        self.reference_sub = self.create_subscription(
-            JointState, _REFERENCE, self._on_reference, qos, raw=True
+        self.reference_sub = serialized_reader(
+            self, JointState, _REFERENCE, self._on_reference, BACKGROUND_READER_DEPTH
         )
-        self.feedback_sub = self.create_subscription(
-            JointState, _FEEDBACK, self._on_feedback, reader_qos(_FEEDBACK), raw=True
-        )
+        self.feedback_sub = serialized_reader(self, JointState, _FEEDBACK, self._on_feedback)
         self._command_encoder = JointStateEncoder([self.axis], 0, 0, 1)
         self._estimate_encoder = JointStateEncoder([self.axis], 1, 1, 1)
         self.pairing = TickPairing()

@@ -721,7 +721,7 @@ class RunProgress:
         from diagnostic_msgs.msg import DiagnosticArray
         from std_msgs.msg import String
 
-        from cnc_ros.contract import reader_qos
+        from cnc_ros.contract import reader_qos, serialized_reader
 
         self.diagnostics: dict[str, str] = {}  #: the plant's status: key -> value
         self.recorded: dict[str, int] = {}  #: messages the recorder holds, per topic
@@ -732,9 +732,7 @@ class RunProgress:
         node.create_subscription(
             DiagnosticArray, "/diagnostics", self._on_diagnostics, reader_qos("/diagnostics")
         )
-        node.create_subscription(
-            String, "/recorder/progress", self._on_progress, reader_qos("/recorder/progress"), raw=True
-        )
+        serialized_reader(node, String, "/recorder/progress", self._on_progress)
 
     @property
     def clock_ticks(self) -> int:

@@ -233,7 +233,7 @@ def _play(args, topics: list, messages: list[tuple[int, str, bytes]], clock_qos)
     from rclpy.signals import SignalHandlerOptions
 
     from cnc_ros.player import Player
-    from cnc_ros.process import bound_the_teardown, die_with_parent
+    from cnc_ros.process import die_with_parent, end_node_process
 
     # Python's own SIGINT handler: Ctrl-C raises KeyboardInterrupt in the timing loop, and the finally
     # below destroys the publishers and the context before `cnc` says "interrupted".
@@ -267,8 +267,6 @@ def _play(args, topics: list, messages: list[tuple[int, str, bytes]], clock_qos)
     finally:
         # Everything is published and acknowledged: a FastDDS deletion livelock (cnc_ros.process) met
         # here while a reader's participant left at the same moment kept a replay busy for minutes.
-        if args.as_program:  # never a SIGALRM into a caller's process (cnc_bringup.cli.main)
-            bound_the_teardown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        # Never a SIGALRM into a caller's process (cnc_bringup.cli.main).
+        end_node_process(node, bounded=args.as_program)
     return 0

@@ -27,7 +27,6 @@ import json
 from pathlib import Path
 
 from cnc_core.parameters import RUN_PARAMETERS
-from cnc_core.plan import path_axes
 from cnc_core.timebase import period_ns, tick_to_stamp
 from cnc_interpolator.lookahead import Program, ReferenceStream
 from cnc_ros.contract import contract_topics
@@ -127,7 +126,7 @@ def _write_reference(out: _Messages, engine: Engine, result: RunResult, period: 
         run["autostart"].default,
     )
     out.unstamped("/cnc/program_info", _serialized(String(data=json.dumps(stream.info()))))
-    axes = path_axes(engine.config)  # the interpolator node's: z too on a machine with z
+    axes = engine.axes  # the path's, as the interpolator node's reference: z too on a machine with z
     encoder = JointStateEncoder(axes, len(axes), len(axes), 0)
     for clock_tick in range(-1, result.ticks + 1):
         for k in stream.due(clock_tick):

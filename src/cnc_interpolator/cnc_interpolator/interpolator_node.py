@@ -48,7 +48,7 @@ from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
 from cnc_interpolator.build import build_interpolator, load_program
 from cnc_interpolator.gcode import GCodeError
 from cnc_interpolator.lookahead import Program, ReferenceStream
-from cnc_ros.contract import reader_qos, topic
+from cnc_ros.contract import serialized_reader, topic
 from cnc_ros.parameters import ParameterError, accept_updates, declare_node_parameters
 from cnc_ros.polled_spin import run_polled_node
 from cnc_ros.process import init_node_process, node_main
@@ -93,7 +93,7 @@ class InterpolatorNode(Node):
         # Only the newest /clock matters here: depth 1 spares this node the takes of every tick. Reliable
         # all the same, so that the last clock of a run (its end) always arrives: the references this
         # node then sends must not depend on timing, or two runs of one seed would record different ones.
-        self.create_subscription(Clock, CLOCK, self._on_clock, reader_qos(CLOCK, depth=1), raw=True)
+        serialized_reader(self, Clock, CLOCK, self._on_clock, depth=1)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/load", self._on_load)
         # An executor timer, not a check in the polled loop: it costs the loop nothing.

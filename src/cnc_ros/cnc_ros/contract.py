@@ -38,6 +38,7 @@ __all__ = [
     "encode_recorder_progress",
     "matching_reader_qos",
     "reader_qos",
+    "serialized_reader",
     "topic",
 ]
 
@@ -199,6 +200,16 @@ def reader_qos(name: str, depth: int | None = None) -> QoSProfile:
         reliability=spec.qos.reliability,
         durability=spec.qos.durability,
     )
+
+
+def serialized_reader(
+    node, msg_type: type, name: str, callback, depth: int | None = None, axis: str | None = None
+):
+    """``node``'s reader of the contract topic ``name`` (a per-axis template: of ``axis``) with
+    :func:`reader_qos`, taking serialized messages (``raw=True``, read by :mod:`cnc_ros.wire`): rclpy's
+    message conversions cost more than a node's work of a tick."""
+    concrete = axis_topic(name, axis) if axis is not None else name
+    return node.create_subscription(msg_type, concrete, callback, reader_qos(name, depth), raw=True)
 
 
 def matching_reader_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:

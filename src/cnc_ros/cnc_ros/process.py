@@ -139,11 +139,13 @@ def bound_the_teardown(report_s: float = TEARDOWN_REPORT_S, deadline_s: float = 
     signal.setitimer(signal.ITIMER_REAL, deadline_s)
 
 
-def end_node_process(node: Node | None) -> None:
-    """A node process's last step: bound the teardown (:func:`bound_the_teardown`), destroy ``node``
-    (None: it was never built) and shut rclpy down, whatever state a fault or a signal left it in."""
+def end_node_process(node: Node | None, bounded: bool = True) -> None:
+    """A node process's last step: bound the teardown (:func:`bound_the_teardown`; not when ``bounded``
+    is false, as in a caller's process), destroy ``node`` (None: it was never built) and shut rclpy
+    down, whatever state a fault or a signal left it in."""
     if node is not None:
-        bound_the_teardown()
+        if bounded:
+            bound_the_teardown()
         node.destroy_node()
     rclpy.try_shutdown()
 

@@ -155,31 +155,6 @@ def test_a_process_deaf_to_sigint_and_sigterm_has_its_stacks_in_its_log_before_i
     assert "blocked_in_teardown" in report, report
 
 
-#: A process whose teardown after SIGINT takes 1 s, then exits 0.
-_SLOW_TEARDOWN = (
-    "import signal, sys, time\n"
-    "signal.signal(signal.SIGINT, lambda *_: (time.sleep(1.0), sys.exit(0)))\n"
-    "print('up', flush=True)\n"
-    "time.sleep(120)\n"
-)
-
-
-def test_a_slow_teardown_holds_back_the_next_signal():
-    from cnc_ros.harness import NodeProcess, stop_processes
-
-    procs = [
-        NodeProcess([sys.executable, "-c", _SLOW_TEARDOWN], DOMAIN_ID, name=f"slow{i}") for i in range(3)
-    ]
-    for proc in procs:
-        _started(proc, "up")
-    started = time.monotonic()
-    stop_processes([[p] for p in procs], grace_s=5.0)
-    took_s = time.monotonic() - started
-    assert [p.returncode for p in procs] == [0, 0, 0] and all(p.ended_by == "SIGINT" for p in procs)
-    gaps = [b.signalled_at - a.signalled_at for a, b in zip(procs, procs[1:], strict=False)]
-    assert all(g >= 1.0 for g in gaps) and took_s >= 3.0, (gaps, took_s)  # each waits for the exit before
-
-
 def _teardown(on_sigint: str) -> str:
     """A process that prints "up", and on SIGINT runs the expression ``on_sigint``."""
     return (
@@ -201,6 +176,19 @@ def _processes(scripts):
         yield procs
     finally:
         stop_processes([procs], first_signal=signal.SIGKILL, grace_s=5.0)
+
+
+def test_a_slow_teardown_holds_back_the_next_signal():
+    from cnc_ros.harness import stop_processes
+
+    # Each one's teardown after SIGINT takes 1 s, then it exits 0.
+    with _processes([_teardown("(time.sleep(1.0), sys.exit(0))")] * 3) as procs:
+        started = time.monotonic()
+        stop_processes([[p] for p in procs], grace_s=5.0)
+        took_s = time.monotonic() - started
+    assert [p.returncode for p in procs] == [0, 0, 0] and all(p.ended_by == "SIGINT" for p in procs)
+    gaps = [b.signalled_at - a.signalled_at for a, b in zip(procs, procs[1:], strict=False)]
+    assert all(g >= 1.0 for g in gaps) and took_s >= 3.0, (gaps, took_s)  # each waits for the exit before
 
 
 def test_a_bounded_stop_signals_in_turn_and_kills_what_outlasts_it(tmp_path):

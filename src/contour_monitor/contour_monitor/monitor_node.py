@@ -40,7 +40,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from cnc_core.timebase import period_ns, tick_to_stamp
-from cnc_ros.contract import BACKGROUND_READER_DEPTH, reader_qos, topic
+from cnc_ros.contract import BACKGROUND_READER_DEPTH, reader_qos, serialized_reader, topic
 from cnc_ros.diagnostics import RejectedInputs
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.parameters import ParameterError, declare_node_parameters
@@ -106,9 +106,7 @@ class MonitorNode(Node):
             (_TRUE, self.core.add_true_state, None),
         ):
             callback = self._make_callback(name, add)
-            inputs.append(
-                self.create_subscription(JointState, name, callback, reader_qos(name, depth), raw=True)
-            )
+            inputs.append(serialized_reader(self, JointState, name, callback, depth))
         report_missing_publishers(self, inputs)
 
     # -- inputs ---------------------------------------------------------------------------------------

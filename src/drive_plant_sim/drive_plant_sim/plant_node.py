@@ -20,7 +20,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from cnc_core.timebase import period_ns, tick_to_stamp
-from cnc_ros.contract import axis_topic, contract_topics, read_recorder_progress, reader_qos, topic
+from cnc_ros.contract import contract_topics, read_recorder_progress, serialized_reader, topic
 from cnc_ros.diagnostics import DiagnosticStatus, RejectedInputs, diagnostic_array
 from cnc_ros.guard import RejectedMessage, read_joints
 from cnc_ros.lockstep import AmplifierStateLink
@@ -59,11 +59,12 @@ class PlantNode(LifecycleNode):
         self.diag_pub = self._publisher(DiagnosticArray, "/diagnostics")  # latched: late readers get it too
         command = "/axis_{axis}/command"
         self.command_subs = [
-            self._raw_reader(JointState, command, partial(self._on_command, a), a) for a in self.axes
+            serialized_reader(self, JointState, command, partial(self._on_command, a), axis=a)
+            for a in self.axes
         ]
         per_tick = [t for t, spec in contract_topics(self.axes).items() if spec.per_tick]
         self.recorder = recorder_backpressure(per_tick, self.clock_mode, run)
-        self.progress_sub = self._raw_reader(String, "/recorder/progress", self._on_recorder_progress)
+        self.progress_sub = serialized_reader(self, String, "/recorder/progress", self._on_recorder_progress)
         stamp = lambda: tick_to_stamp(self.book.tick, self.period_ns)  # noqa: E731
         self.rejected = RejectedInputs(self.get_logger(), self.diag_pub, "plant", "drive_plant_sim", stamp)
         self._feedback_encoder = JointStateEncoder(self.axes, *[len(self.axes)] * 2, 0)
@@ -128,12 +129,6 @@ class PlantNode(LifecycleNode):
 
     def _publisher(self, msg_type: type, name: str):
         return self.create_publisher(msg_type, name, topic(name).qos)
-
-    def _raw_reader(self, msg_type: type, name: str, callback, axis: str | None = None):
-        """A reader of serialized messages (cnc_ros.wire) of ``name`` (a per-axis one: of ``axis``):
-        rclpy's message conversions cost more than the plant's step."""
-        concrete = axis_topic(name, axis) if axis else name
-        return self.create_subscription(msg_type, concrete, callback, reader_qos(name), raw=True)
 
     def ready_to_start(self) -> bool:
         """Active, every peer matched for the settle time; what is missing is logged; fault on timeout."""
