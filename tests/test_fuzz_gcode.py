@@ -121,6 +121,7 @@ _PROGRAMS = st.builds(
 @settings(PLAN, max_examples=1400)
 @given(_PROGRAMS)
 @example("G1 F600 X" + "1" * 5000)  # issue #9: a 5000-digit coordinate
+@example("G" + "9" * 308)  # found by this test on CI: finite, but infinite times 10 (an OverflowError)
 @example("G1 F600 X100000")  # issue #9: far beyond the travel
 @example("G1 F0.001 X10")  # issue #9: runs without bound at a feed of 0.001
 @example("G1 F600 X" + "\u0661\u0662")  # Arabic-Indic digits: str.isdigit() but no number of G-code

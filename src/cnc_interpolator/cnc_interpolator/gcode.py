@@ -483,10 +483,13 @@ class _Parser:
 
     def _add_modal_code(self, w: _Word, seen: dict[str, tuple[int, _Word]], line: int) -> None:
         """Record a G or M word in ``seen`` under its modal group; unknown codes are errors."""
-        code10 = round(w.value * 10)
+        scaled = w.value * 10
+        if not math.isfinite(scaled):  # a finite number of 308 digits is infinite tenfold
+            raise self.error(f"unknown {w.letter} code '{w.letter}{w.shown}'", line, w.column)
+        code10 = round(scaled)
         table = _G_GROUPS if w.letter == "G" else _M_GROUPS
         key = code10 if w.letter == "G" else code10 // 10
-        valid = abs(w.value * 10 - code10) < 1e-6 and (w.letter == "G" or code10 % 10 == 0)
+        valid = abs(scaled - code10) < 1e-6 and (w.letter == "G" or code10 % 10 == 0)
         if valid and w.letter == "G" and code10 in _G_REFUSED:
             raise self.error(_G_REFUSED[code10], line, w.column)
         if not valid or key not in table:
