@@ -5,7 +5,7 @@ FROM ros:jazzy-ros-base
 # python-control, mcap and its ROS 2 support are not Debian packages on Noble; the rest is.
 RUN apt-get update \
  && apt-get install -y --no-install-recommends \
-      python3-pip python3-numpy python3-scipy python3-yaml python3-matplotlib \
+      python3-pip python3-numpy python3-numba python3-scipy python3-yaml python3-matplotlib \
       ros-jazzy-rmw-fastrtps-cpp ros-jazzy-rosbag2-storage-mcap \
  && rm -rf /var/lib/apt/lists/* \
  && pip3 install --no-cache-dir --break-system-packages control==0.10.2 mcap==1.6.0 mcap-ros2-support==0.6.0

@@ -34,6 +34,7 @@ ROSDEP_KEYS = {
     "mcap_ros2": "python3-mcap-ros2-support",
     "distributed": "python3-distributed",
     "pyarrow": "python3-pyarrow",
+    "numba": "python3-numba",
 }
 
 _IMPORT_ERRORS = {"ImportError", "ModuleNotFoundError"}

@@ -19,7 +19,14 @@ from pathlib import Path
 
 from cnc_core.config import ConfigError, MachineConfig, apply_overrides, load_config
 
-from .preflight import InputError, check_record_path, check_run_environment, check_seed
+from .preflight import (
+    InputError,
+    add_kernels_argument,
+    check_kernels,
+    check_record_path,
+    check_run_environment,
+    check_seed,
+)
 
 
 def _add_config(p: argparse.ArgumentParser) -> None:
@@ -93,6 +100,7 @@ def _add_sim(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--record", type=Path, default=None, metavar="FILE.mcap", help="write the run as `cnc run` records it"
     )
+    add_kernels_argument(p, default="python")
     p.set_defaults(run=_run_sim)
 
 
@@ -125,6 +133,7 @@ def _program_run(args: argparse.Namespace, config: MachineConfig) -> dict:
 
 def _run_sim(args: argparse.Namespace) -> int:
     check_record_path(args.record)
+    check_kernels(args.kernels, args.cutting)
     config = _config(args)
     _preflight(config, args.path)
     from .engine import Engine
@@ -133,7 +142,7 @@ def _run_sim(args: argparse.Namespace) -> int:
     engine = Engine(config, **_program_run(args, config))
     _print_warnings(args, engine.program)
     started = time.perf_counter()
-    result = engine.run()
+    result = engine.run(args.kernels)
     if args.record is not None:
         from .sim_record import record_engine_run
 

@@ -34,6 +34,9 @@ from drive_plant_sim.saturation import saturation_ticks
 
 from .plan import path_axes, plan_program, program_machine
 
+#: The per-tick code :meth:`Engine.run` can step with (see there).
+KERNELS = ("python", "compiled", "auto")
+
 #: Ticks of the reference turned into Python floats at a time (bounded memory on a long program).
 _REFERENCE_CHUNK_TICKS = 4096
 
@@ -115,11 +118,16 @@ class RunSetup:
     seed: int
     cutting: bool
 
-    def _metrics(self, ref, fb_x, true_x):
-        """The windows' metrics (and, for a circular program, the ballbar's) with the per-tick errors."""
+    def _metrics(self, ref, fb_x, true_x, compiled=False):
+        """The windows' metrics (and, for a circular program, the ballbar's) with the per-tick errors;
+        ``compiled``: through :func:`contour_monitor.kernels.compiled_errors_and_metrics` (same bits)."""
         Ts = self.config.sample_period_s
         plan = self.plan
-        metrics, *errors = errors_and_metrics(
+        if compiled:
+            from contour_monitor.kernels import compiled_errors_and_metrics as metrics_of_run
+        else:
+            metrics_of_run = errors_and_metrics
+        metrics, *errors = metrics_of_run(
             self.toolpath,
             ref,
             fb_x,
@@ -137,7 +145,19 @@ class RunSetup:
         return (metrics, *errors)
 
     def evaluate(
-        self, time_s, ref, fb_x, fb_w, true_x, true_w, dist, cmd, est, fault=None, published_m=None
+        self,
+        time_s,
+        ref,
+        fb_x,
+        fb_w,
+        true_x,
+        true_w,
+        dist,
+        cmd,
+        est,
+        fault=None,
+        published_m=None,
+        compiled=False,
     ) -> RunResult:
         """Metrics of a run from its per-tick signals (ticks × axes arrays; positions in mm).
 
@@ -145,12 +165,12 @@ class RunSetup:
         of the node graph holds, so that both report through the same code
         (:func:`contour_monitor.analysis.errors_and_metrics`, and the DAC and current-limit counts of
         :func:`drive_plant_sim.saturation.saturation_ticks`). ``fault`` is the first following-error
-        trip (:func:`axis_servo.following_error.trip_report`): the amplifiers were disabled from its tick.
-        """
+        trip (:func:`axis_servo.following_error.trip_report`): the amplifiers were disabled from its tick;
+        ``compiled``: the errors and windows through numba (:mod:`contour_monitor.kernels`), same bits."""
         Ts = self.config.sample_period_s
         plan = self.plan
         d, start, end = plan.delay_steps, plan.motion_start_tick, plan.motion_end_tick
-        metrics, e_contour, e_contour_true, e_tracking = self._metrics(ref, fb_x, true_x)
+        metrics, e_contour, e_contour_true, e_tracking = self._metrics(ref, fb_x, true_x, compiled)
         record = RunRecord(
             time_s=time_s,
             reference_mm=ref,
@@ -262,8 +282,25 @@ class Engine:
         for a, start_mm in zip(self.axes, self.plan.start_mm, strict=True):
             self.controllers[a].reset(_through_si(start_mm))
 
-    def run(self) -> RunResult:
-        """Run the program from tick 0 to the end of the dwell after the motion."""
+    def run(self, kernels: str = "python") -> RunResult:
+        """Run the program from tick 0 to the end of the dwell after the motion; an engine runs once.
+
+        ``kernels``: ``"python"``, the servos' and plant's own Python code (the nodes' code, the
+        reference); ``"compiled"``, the same ticks through numba (:mod:`cnc_bringup.compiled_engine`),
+        equal to the last bit, where it applies (not with the cutting-force model); ``"auto"``,
+        compiled where it applies, else Python.
+        """
+        if kernels not in KERNELS:
+            raise ValueError(f"kernels must be one of {', '.join(KERNELS)}, got {kernels!r}")
+        if kernels != "python":
+            from .compiled_engine import compiled_supported, run_compiled
+
+            if kernels == "compiled" or compiled_supported(self) is None:
+                return run_compiled(self)  # which says why it cannot, where it cannot
+        return self._run_python()
+
+    def _run_python(self) -> RunResult:
+        """The tick loop on the cores' Python code (per-tick hot path: the engine's, every tick)."""
         n = self.plan.ticks
         # mm -> m -> mm as the graph's readers see the reference: element-wise IEEE products, the values
         # _through_si gives one by one.
@@ -307,7 +344,13 @@ class Engine:
                     ctl.set_amplifiers_enabled(False)
             step(commands)
         data = np.frombuffer(signals, dtype=float).reshape(n, len(self.axes), 9)
-        time_s = np.arange(n) * self.config.sample_period_s
+        return self.evaluate_signals(refs, data, fault)
+
+    def evaluate_signals(self, refs, data, fault, compiled=False) -> RunResult:
+        """The run's result from the reference (ticks × axes, mm) and each tick's nine signals of each
+        axis (ticks × axes × 9: the encoder and true positions in m as the plant publishes them, the
+        tachometer and true velocity, the disturbance torque, u and x^, w^, d^), as both loops keep them."""
+        time_s = np.arange(len(data)) * self.config.sample_period_s
         # m -> mm element by element as the graph's readers convert (numpy's product is the IEEE one).
         return self.setup.evaluate(
             time_s,
@@ -321,6 +364,7 @@ class Engine:
             data[:, :, 6:9],
             fault,
             published_m={"feedback": data[:, :, 0], "true": data[:, :, 2]},
+            compiled=compiled,
         )
 
     def _first_trip(self, k: int) -> dict | None:

@@ -83,3 +83,30 @@ def check_run_environment(record: Path | None, environ: Mapping[str, str] = os.e
     domain_id(environ)
     check_rmw(environ)
     check_record_path(record)
+
+
+#: ``--kernels`` (:meth:`cnc_bringup.engine.Engine.run`): what each value steps the ticks with.
+KERNELS_HELP = (
+    "python: the nodes' own code (the reference); compiled: the same ticks through numba, equal to the "
+    "last bit (numba's import costs about 0.5 s, so it pays from a few runs on); auto: compiled where it "
+    "applies (not with --cutting)"
+)
+
+
+def add_kernels_argument(parser, default: str) -> None:
+    """``--kernels {python,compiled,auto}`` on ``parser`` (argparse)."""
+    parser.add_argument(
+        "--kernels",
+        choices=("python", "compiled", "auto"),
+        default=default,
+        help=f"{KERNELS_HELP} (default {default})",
+    )
+
+
+def check_kernels(kernels: str, cutting: bool) -> None:
+    """:class:`InputError` for ``--kernels compiled`` with ``--cutting``, before any run."""
+    if kernels == "compiled" and cutting:
+        raise InputError(
+            "--kernels compiled: the cutting-force model (Section 5.2) is not compiled; use --kernels auto "
+            "(which runs it in Python) or python"
+        )

@@ -41,7 +41,7 @@ from cnc_core.config import (
 )
 from cnc_core.strategy import STRATEGY_NAMES
 
-from .preflight import InputError, check_record_path, check_seed
+from .preflight import InputError, add_kernels_argument, check_kernels, check_record_path, check_seed
 
 __all__ = ["Dimension", "Sweep", "add_sweep_arguments", "best_row", "flat_row", "parse_param", "run_point"]
 
@@ -114,6 +114,7 @@ class Sweep:
     seeds: tuple[int, ...]
     cutting: bool
     record: Path | None = None  #: ``--record DIR``: one MCAP file per run there
+    kernels: str = "auto"  #: what the engine steps with (:meth:`cnc_bringup.engine.Engine.run`)
 
     def record_path(self, index: int, path: str, strategy: str, seed: int) -> Path | None:
         """Where run ``index`` (its place in grid order) is recorded, if ``--record`` is given."""
@@ -186,6 +187,7 @@ def build_sweep(args: argparse.Namespace) -> Sweep:
     """
     from cnc_interpolator.build import build_interpolator
 
+    check_kernels(args.kernels, args.cutting)
     loaded = load_config(args.config)
     base = apply_overrides(loaded, args.overrides)
     dimensions = tuple(parse_param(text, base) for text in args.param)
@@ -212,6 +214,7 @@ def build_sweep(args: argparse.Namespace) -> Sweep:
         seeds=tuple(range(args.seeds)),
         cutting=args.cutting,
         record=_record_directory(args.record),
+        kernels=args.kernels,
     )
     if sweep.record is not None:
         for i, (_, path, strategy, seed) in enumerate(sweep.points):  # before any run, as cnc sim does
@@ -224,19 +227,26 @@ def build_sweep(args: argparse.Namespace) -> Sweep:
 
 # ------------------------------------------------------------------------------------------ a run
 def run_point(
-    config: MachineConfig, path: str, strategy: str, seed: int, cutting: bool, record: str | None = None
+    config: MachineConfig,
+    path: str,
+    strategy: str,
+    seed: int,
+    cutting: bool,
+    record: str | None = None,
+    kernels: str = "python",
 ) -> dict[str, Any]:
     """The summary ``cnc sim --json`` prints for this point, and with ``record`` the MCAP file ``cnc sim
     --record`` writes; the task a Dask worker runs.
 
     A worker designs the servo of a machine once (:mod:`axis_servo.design_cache`: the design depends on
-    the axis model and the design settings, not on the path, strategy, seed or α).
+    the axis model and the design settings, not on the path, strategy, seed or α). ``kernels``: what
+    the engine steps with (:meth:`Engine.run`; the compiled kernels give the same bits).
     """
     from .engine import Engine
 
     engine = Engine(config, path, strategy, seed=seed, cutting=cutting)
     started = time.perf_counter()
-    result = engine.run()
+    result = engine.run(kernels)
     if record is not None:
         from .sim_record import record_engine_run
 
@@ -375,6 +385,7 @@ def run_sweep(
             None if (r := sweep.record_path(i, *point[1:])) is None else str(r)
             for i, point in enumerate(points)
         ],
+        [sweep.kernels] * len(points),
         pure=False,
     )
     index = {f.key: i for i, f in enumerate(futures)}
@@ -460,11 +471,16 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--best", default=None, metavar="METRIC", help="print the row of smallest |METRIC|")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_kernels_argument(p, default="auto")
 
 
-def _warm_up() -> None:
-    """Import the engine on a worker before the clock starts (its first run would pay for it)."""
-    from . import engine  # noqa: F401
+def _warm_up(kernels: str) -> None:
+    """Import the engine on a worker before the clock starts (its first run would pay for it), and
+    with compiled kernels load their code from numba's cache (or compile it) with one short run."""
+    from . import engine
+
+    if kernels != "python":
+        engine.Engine(load_config(), "diamond", "ppc").run("compiled")
 
 
 def _run_on_cluster(sweep: Sweep, args: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -473,7 +489,7 @@ def _run_on_cluster(sweep: Sweep, args: argparse.Namespace) -> tuple[list[dict[s
     start = time.perf_counter()
     client = _client(args.scheduler, args.workers)
     try:
-        client.run(_warm_up)
+        client.run(_warm_up, sweep.kernels)
         startup_s = time.perf_counter() - start
         workers = len(client.scheduler_info(n_workers=-1)["workers"])
         start = time.perf_counter()

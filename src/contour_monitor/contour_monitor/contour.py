@@ -147,18 +147,25 @@ class _SegmentGeometry:
             (``_AT_START``, ``_INTERIOR`` or ``_AT_END``); and for an interior point the signed distance,
             positive on the left of travel (0.0 at an endpoint, where the joint decides the side).
         """
+        # sqrt(dx² + dy²), not math.hypot: the compiled estimator (contour_monitor.kernels) must give
+        # the same bits, and CPython's hypot is its own algorithm, not the C library's that numba calls
+        # (they differ in the last bit of 1 value in 200); at mm scale neither over- nor underflows.
         if self.is_arc:
             dx = x - self.cx
             dy = y - self.cy
-            r = math.hypot(dx, dy)
+            r = math.sqrt(dx * dx + dy * dy)
             R = self.radius
             # At the centre every arc point is equally near: take the start angle.
             delta = ((math.atan2(dy, dx) - self.a0) * self.sgn) % _TWO_PI if r > 0.0 else 0.0
             if delta <= self.sweep_abs:
                 return abs(r - R), R * delta, _INTERIOR, (R - r) * self.sgn
             # Unswept side: the nearer endpoint.
-            ds = math.hypot(x - self.ax, y - self.ay)
-            de = math.hypot(x - self.bx, y - self.by)
+            ex = x - self.ax
+            ey = y - self.ay
+            ds = math.sqrt(ex * ex + ey * ey)
+            ex = x - self.bx
+            ey = y - self.by
+            de = math.sqrt(ex * ex + ey * ey)
             if ds <= de:
                 return ds, 0.0, _AT_START, 0.0
             return de, self.length, _AT_END, 0.0
@@ -166,9 +173,11 @@ class _SegmentGeometry:
         py = y - self.ay
         along = px * self.tx + py * self.ty
         if along <= 0.0 or self.length == 0.0:
-            return math.hypot(px, py), 0.0, _AT_START, 0.0
+            return math.sqrt(px * px + py * py), 0.0, _AT_START, 0.0
         if along >= self.length:
-            return math.hypot(x - self.bx, y - self.by), self.length, _AT_END, 0.0
+            ex = x - self.bx
+            ey = y - self.by
+            return math.sqrt(ex * ex + ey * ey), self.length, _AT_END, 0.0
         left = self.tx * py - self.ty * px
         return abs(left), along, _INTERIOR, left
 
