@@ -299,12 +299,16 @@ class Toolpath:
         dim = self.dimension
         points = np.empty((flat.size, dim))
         tangents = np.empty((flat.size, dim))
+        # The samples of each segment, in their order, from one stable sort: a mask per segment cost
+        # segments × samples comparisons (12 s of a 10-minute pocket's 18, 1 800 segments × 730 000 ticks).
+        order = np.argsort(idx, kind="stable")
+        bounds = np.searchsorted(idx[order], np.arange(len(self.segments) + 1))
         for i, seg in enumerate(self.segments):
-            mask = idx == i
-            if not np.any(mask):
+            if bounds[i] == bounds[i + 1]:
                 continue
+            mask = order[bounds[i] : bounds[i + 1]]
             L = seg.length
-            u = np.zeros(int(mask.sum())) if L == 0.0 else np.clip((flat[mask] - cum[i]) / L, 0.0, 1.0)
+            u = np.zeros(len(mask)) if L == 0.0 else np.clip((flat[mask] - cum[i]) / L, 0.0, 1.0)
             if dim == 3:
                 points[mask], tangents[mask] = seg.points_and_tangents(u)
             elif isinstance(seg, Line):
