@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -145,6 +146,18 @@ class BallbarTrace:
     deviation_mm: np.ndarray
     angular_velocity_rad_s: float
 
+    # The fit and the spikes both need these; computed once (a sample's basis row is the same whether
+    # the whole trace's cosines are taken or a subset's).
+    @cached_property
+    def harmonic_basis(self) -> np.ndarray:
+        """:func:`_harmonic_basis` of :attr:`angle_rad`."""
+        return _harmonic_basis(self.angle_rad)
+
+    @cached_property
+    def past_reversals_rad(self) -> tuple[np.ndarray, ...]:
+        """:func:`_past_reversal_rad` of each of :data:`REVERSALS`, in their order."""
+        return tuple(_past_reversal_rad(self, reversal_deg) for reversal_deg, _axis in REVERSALS)
+
 
 def _data_ticks(reference_xy: np.ndarray, circle: BallbarCircle, sample_period_s: float) -> np.ndarray:
     """Ticks of the data arc: the reference at the programmed feed, at most one turn (the middle one)."""
@@ -211,14 +224,11 @@ def _harmonic_basis(angle_rad: np.ndarray) -> np.ndarray:
 def _fit_harmonics(trace: BallbarTrace, spike_window_deg: float) -> np.ndarray:
     """(c0, a1, b1, a2, b2) of the radial deviation (mm), fitted outside every reversal window."""
     outside = np.ones(len(trace.angle_rad), dtype=bool)
-    for reversal_deg, _axis in REVERSALS:
-        past = _past_reversal_rad(trace, reversal_deg)
+    for past in trace.past_reversals_rad:
         outside &= ~((past > -math.radians(SPIKE_LEAD_DEG)) & (past < math.radians(spike_window_deg)))
     if outside.sum() < 10:
         outside[:] = True
-    coefficients, *_ = np.linalg.lstsq(
-        _harmonic_basis(trace.angle_rad[outside]), trace.deviation_mm[outside], rcond=None
-    )
+    coefficients, *_ = np.linalg.lstsq(trace.harmonic_basis[outside], trace.deviation_mm[outside], rcond=None)
     return coefficients
 
 
@@ -267,10 +277,9 @@ class BallbarResult:
 
 def _reversal_spikes(trace: BallbarTrace, coefficients: np.ndarray, window_deg: float) -> dict:
     """The signed extremum (µm) of the deviation above the fitted series after each reversal."""
-    residual = trace.deviation_mm - _harmonic_basis(trace.angle_rad) @ coefficients
+    residual = trace.deviation_mm - trace.harmonic_basis @ coefficients
     spikes: dict[str, float | None] = {}
-    for reversal_deg, axis in REVERSALS:
-        past = _past_reversal_rad(trace, reversal_deg)
+    for (reversal_deg, axis), past in zip(REVERSALS, trace.past_reversals_rad, strict=True):
         window = (past >= 0.0) & (past <= math.radians(window_deg))
         key = f"{axis}_{reversal_deg:.0f}deg"
         if not _covers(past[window], window_deg):
