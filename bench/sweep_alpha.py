@@ -40,9 +40,10 @@ METRICS = (
 )
 
 
-def engine_rtf(repeats: int = 3) -> float:
-    """Median simulated s per wall s of one circle run in this process (one core), for context: the
-    machine is shared, and the sweep's figure is only meaningful beside the engine's at the same time."""
+def engine_rtf(repeats: int = 3, kernels: str = "compiled") -> float:
+    """Median simulated s per wall s of one circle run in this process (one core) with ``kernels`` (the
+    sweep's are the compiled ones), for context: the machine is shared, and the sweep's figure is only
+    meaningful beside the engine's at the same time."""
     from cnc_bringup.engine import Engine
     from cnc_core.config import load_config
 
@@ -50,7 +51,7 @@ def engine_rtf(repeats: int = 3) -> float:
     for seed in range(repeats):
         engine = Engine(config, "circle", "zpetc+ppc+dc+ffric", seed=seed)
         t0 = time.perf_counter()
-        result = engine.run()
+        result = engine.run(kernels)
         rtf.append(result.ticks * result.sample_period_s / (time.perf_counter() - t0))
     return statistics.median(rtf)
 
@@ -121,6 +122,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=None, help="local cluster (default: cores)")
     parser.add_argument("--output", type=Path, default=RESULTS / "sweep_alpha.json")
     args = parser.parse_args()
+    engine_rtf(1)  # load the compiled kernels before the clock
     before = engine_rtf()
     report, command_s = run_sweep(args.values, args.seeds, args.workers)
     after = engine_rtf()
@@ -137,7 +139,7 @@ def main() -> None:
         },
         "command_s": command_s,
         "sim_s_per_command_s": report["sim_s"] / command_s,
-        "engine_rtf_one_core": {"before": before, "after": after},
+        "engine_rtf_one_core": {"before": before, "after": after, "kernels": "compiled"},
         "parallel_efficiency": report["sim_s_per_wall_s"] / (report["workers"] * (before + after) / 2),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "load": os.getloadavg()},
         "paper_alpha": PAPER_ALPHA,

@@ -7,7 +7,7 @@ import os
 import subprocess
 import sys
 
-HEAVY = ("control", "scipy", "matplotlib", "distributed", "pyarrow")
+HEAVY = ("control", "scipy", "matplotlib", "distributed", "pyarrow", "numba")
 PROBE = (
     "import json, sys\n"
     "from cnc_bringup.cli import main\n"
@@ -49,3 +49,20 @@ def test_a_warm_sim_imports_neither_python_control_nor_scipy_and_prints_the_same
     assert warm == cold and warm_imported == []
     uncached, _ = _cnc(argv, "")  # CNC_CACHE_DIR="" keeps nothing on disk
     assert uncached == cold
+
+
+def test_sim_loads_the_compiled_kernels_only_for_a_long_run_and_prints_the_same(tmp_path):
+    """`--kernels auto` (the default): the circle (3 200 ticks) in Python, without importing numba; a
+    program of 20 000 ticks or more compiled; either choice the same bytes as the other kernels'."""
+    program = tmp_path / "long.ngc"
+    # Ten slow full circles: about 38 s of machine time at F300.
+    program.write_text("G21 G90 G17\nG1 X10 Y0 F300\n" + "G2 X10 Y0 I-10 J0\n" * 10 + "M2\n")
+    _cnc(["sim", "--path", "circle"], tmp_path)  # the servo designs on disk: no python-control below
+    # numba imports scipy itself (its LAPACK bindings): the long run's imports are numba's, no more.
+    for path, loaded in (("circle", []), (str(program), ["numba", "scipy"])):
+        auto, imported = _cnc(["sim", "--json", "--path", path], tmp_path)
+        assert imported == loaded, path
+        assert json.loads(auto)["ticks"] >= 20_000 if loaded else json.loads(auto)["ticks"] < 20_000
+        other = "python" if loaded else "compiled"
+        same, _ = _cnc(["sim", "--json", "--path", path, "--kernels", other], tmp_path)
+        assert same == auto, path

@@ -254,3 +254,21 @@ def test_record_writes_one_bag_per_run_as_cnc_sim_record_does(tmp_path):
     }
     # An existing file is not overwritten: refused before any run.
     assert main([*argv, "--no-progress"]) == 2
+
+
+def test_batches_cover_the_grid_once_in_order():
+    for runs, workers in ((1, 2), (7, 2), (200, 2), (420, 3), (16, 1)):
+        batches = sweep_module._batches(runs, workers)
+        assert [i for b in batches for i in range(runs)[b]] == list(range(runs))
+        assert len(batches) <= workers * sweep_module.BATCHES_PER_WORKER
+
+
+def test_a_batch_stops_at_its_first_failing_run_and_says_which(tmp_path):
+    config = load_config()
+    points = [(0, "diamond", "ppc", 0, None), (0, str(tmp_path / "gone.ngc"), "ppc", 1, None)]
+    points.append((0, "circle", "ppc", 2, None))
+    failed = sweep_module.run_batch({0: config}, points, False, "auto")
+    assert isinstance(failed, sweep_module._RunFailed) and failed.index == 1
+    assert failed.error.startswith("FileNotFoundError") and "gone.ngc" in failed.error
+    rows = sweep_module.run_batch({0: config}, points[:1], False, "python")
+    assert rows == [sweep_module.run_point(config, "diamond", "ppc", 0, False)]

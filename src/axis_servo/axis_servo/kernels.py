@@ -114,7 +114,7 @@ def servo_arrays(controller: AxisController) -> ServoArrays:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _kalman_update(c, s, u_v, ym, wm):
     x0 = s[S_X0]
     x1 = s[S_X1]
@@ -124,7 +124,7 @@ def _kalman_update(c, s, u_v, ym, wm):
     s[S_X2] = c[7] * x0 + c[8] * x1 + c[9] * x2 + c[12] * u_v + c[17] * ym + c[18] * wm
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _guard_check(c, s, ring, reference_mm, measured_mm):
     """:meth:`FollowingErrorGuard.check`: True from the tick the error exceeds the limit on."""
     n = ring.shape[0]
@@ -151,7 +151,7 @@ def _guard_check(c, s, ring, reference_mm, measured_mm):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def servo_update(c, zb, za, s, zx, zy, ring, reference_mm, ym, wm, out):
     """One servo tick (:meth:`AxisController.update`): ``out`` gets u(k) (V) and x^, w^, d^; returns
     False when the requested command is NaN (the Python controller's DAC raises then).

@@ -100,7 +100,7 @@ def _add_sim(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--record", type=Path, default=None, metavar="FILE.mcap", help="write the run as `cnc run` records it"
     )
-    add_kernels_argument(p, default="python")
+    add_kernels_argument(p, default="auto")
     p.set_defaults(run=_run_sim)
 
 

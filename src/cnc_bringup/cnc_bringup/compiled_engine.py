@@ -10,10 +10,10 @@ the plant's own generator in one call (NumPy's ``standard_normal(n)`` gives the 
 of ``standard_normal()`` give).
 
 Without the cutting-force model only: the milling model of Section 5.2 is not compiled, and
-:func:`compiled_supported` says so; such a run goes through the Python loop.
+:meth:`Engine.compiled_unsupported` says so; such a run goes through the Python loop.
 
-The first call of a process loads the compiled code from numba's cache on disk (about 0.2 s); the
-first call after a change of the kernels compiles them (about 12 s here, README "Speed").
+The first call of a process loads the compiled code from numba's cache on disk (about 0.6 s); the
+first call after a change of the kernels compiles them (12-18 s here, README "Speed").
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from drive_plant_sim import kernels as drive_kernels
 
 from .engine import Engine, RunResult
 
-__all__ = ["compiled_supported", "run_compiled"]
+__all__ = ["run_compiled"]
 
 _S_ENABLED = drive_kernels.S_ENABLED
 _S_X, _S_W, _S_FRICTION, _S_LOAD = (
@@ -68,13 +68,6 @@ def _discard_stale_loop_cache() -> None:
         pass  # a cache numba cannot write either: every process compiles the loop, nothing stale
     # The dispatcher may hold what it loaded already; start it afresh.
     _run_ticks._cache.flush()
-
-
-def compiled_supported(engine: Engine) -> str | None:
-    """Why ``engine``'s run cannot go through the compiled loop, or None when it can."""
-    if engine.plant.cutting is not None:
-        return "the cutting-force model (Section 5.2) is not compiled"
-    return None
 
 
 @njit(cache=True)
@@ -171,9 +164,9 @@ def run_compiled(engine: Engine) -> RunResult:
     Raises
     ------
     ValueError
-        When :func:`compiled_supported` refuses the run, or a command became NaN (as the Python DAC).
+        When :meth:`Engine.compiled_unsupported` refuses the run, or a command became NaN (as the Python DAC).
     """
-    why = compiled_supported(engine)
+    why = engine.compiled_unsupported()
     if why is not None:
         raise ValueError(f"the compiled engine cannot run this: {why}")
     n = engine.plan.ticks
@@ -182,6 +175,7 @@ def run_compiled(engine: Engine) -> RunResult:
     signals = np.empty((n, len(engine.axes), 9))
     fault = np.array([-1, -1], dtype=np.int64)
     code, tick = _run_ticks(*arguments, signals, fault)
+    del arguments  # the tachometer's draws and the machine's arrays: not kept through the report
     if code == _NAN_COMMAND:
         raise ValueError(f"DAC command is NaN (tick {tick})")
     report = None

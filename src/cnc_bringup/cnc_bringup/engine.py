@@ -11,6 +11,7 @@ Nothing here imports rclpy.
 
 from __future__ import annotations
 
+import sys
 from array import array
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,6 +37,10 @@ from .plan import path_axes, plan_program, program_machine
 
 #: The per-tick code :meth:`Engine.run` can step with (see there).
 KERNELS = ("python", "compiled", "auto")
+
+#: From this many ticks ``Engine.run("auto")`` loads the compiled kernels in a process that has not:
+#: numba's import and the cache's load (0.8 s here) cost what the Python loop takes for about 25 000.
+AUTO_COMPILED_MIN_TICKS = 20_000
 
 #: Ticks of the reference turned into Python floats at a time (bounded memory on a long program).
 _REFERENCE_CHUNK_TICKS = 4096
@@ -288,16 +293,26 @@ class Engine:
         ``kernels``: ``"python"``, the servos' and plant's own Python code (the nodes' code, the
         reference); ``"compiled"``, the same ticks through numba (:mod:`cnc_bringup.compiled_engine`),
         equal to the last bit, where it applies (not with the cutting-force model); ``"auto"``,
-        compiled where it applies, else Python.
+        compiled where it applies and pays: in a process that has loaded the kernels already, or for a
+        run of at least :data:`AUTO_COMPILED_MIN_TICKS`; else Python. The choice changes no bit.
         """
         if kernels not in KERNELS:
             raise ValueError(f"kernels must be one of {', '.join(KERNELS)}, got {kernels!r}")
-        if kernels != "python":
-            from .compiled_engine import compiled_supported, run_compiled
+        if kernels == "auto":
+            loaded = "cnc_bringup.compiled_engine" in sys.modules
+            pays = loaded or self.plan.ticks >= AUTO_COMPILED_MIN_TICKS
+            kernels = "compiled" if pays and self.compiled_unsupported() is None else "python"
+        if kernels == "compiled":
+            from .compiled_engine import run_compiled
 
-            if kernels == "compiled" or compiled_supported(self) is None:
-                return run_compiled(self)  # which says why it cannot, where it cannot
+            return run_compiled(self)
         return self._run_python()
+
+    def compiled_unsupported(self) -> str | None:
+        """Why this run cannot go through the compiled kernels, or None when it can."""
+        if self.plant.cutting is not None:
+            return "the cutting-force model (Section 5.2) is not compiled"
+        return None
 
     def _run_python(self) -> RunResult:
         """The tick loop on the cores' Python code (per-tick hot path: the engine's, every tick)."""

@@ -88,8 +88,8 @@ def check_run_environment(record: Path | None, environ: Mapping[str, str] = os.e
 #: ``--kernels`` (:meth:`cnc_bringup.engine.Engine.run`): what each value steps the ticks with.
 KERNELS_HELP = (
     "python: the nodes' own code (the reference); compiled: the same ticks through numba, equal to the "
-    "last bit (numba's import costs about 0.5 s, so it pays from a few runs on); auto: compiled where it "
-    "applies (not with --cutting)"
+    "last bit (its import and cache load cost about 0.8 s); auto: compiled where it applies (not with "
+    "--cutting) and pays (kernels already loaded, or a run of 20 000 ticks or more)"
 )
 
 

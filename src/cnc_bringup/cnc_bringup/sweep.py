@@ -254,6 +254,33 @@ def run_point(
     return result.summary()
 
 
+@dataclass(frozen=True)
+class _RunFailed:
+    """A run of a batch raised: which one (its place in the batch) and the exception's line."""
+
+    index: int
+    error: str
+
+
+def run_batch(
+    configs: dict[int, MachineConfig],
+    points: Sequence[tuple[int, str, str, int, str | None]],
+    cutting: bool,
+    kernels: str,
+) -> list[dict[str, Any]] | _RunFailed:
+    """:func:`run_point` of each ``(combination, path, strategy, seed, record)`` in turn, on the
+    configurations by combination; the task a Dask worker runs. One task per run cost a compiled run's
+    time again in Dask's scheduling and in sending the configuration; a batch sends each configuration
+    once. The first run that raises ends the batch (:class:`_RunFailed`)."""
+    rows = []
+    for i, (combination, path, strategy, seed, record) in enumerate(points):
+        try:
+            rows.append(run_point(configs[combination], path, strategy, seed, cutting, record, kernels))
+        except Exception as exc:  # reported on the client, naming the point
+            return _RunFailed(i, f"{type(exc).__name__}: {exc}")
+    return rows
+
+
 # ------------------------------------------------------------------------------------------ rows
 def flat_row(row: dict[str, Any]) -> dict[str, Any]:
     """A row with its nested metrics as dotted columns (``contour_error_um.max``), as the table holds it."""
@@ -374,42 +401,60 @@ def run_sweep(
     from distributed import as_completed
 
     points = sweep.points
+    records = [None if (r := sweep.record_path(i, *p[1:])) is None else str(r) for i, p in enumerate(points)]
+    batches = _batches(len(points), _worker_count(client))
     futures = client.map(
-        run_point,
-        [sweep.configs[c] for c, *_ in points],
-        [p for _, p, _, _ in points],
-        [s for _, _, s, _ in points],
-        [seed for *_, seed in points],
-        [sweep.cutting] * len(points),
-        [
-            None if (r := sweep.record_path(i, *point[1:])) is None else str(r)
-            for i, point in enumerate(points)
-        ],
-        [sweep.kernels] * len(points),
+        run_batch,
+        [{c: sweep.configs[c] for c, *_ in points[b]} for b in batches],
+        [[(*points[i], records[i]) for i in range(len(points))[b]] for b in batches],
+        [sweep.cutting] * len(batches),
+        [sweep.kernels] * len(batches),
         pure=False,
     )
-    index = {f.key: i for i, f in enumerate(futures)}
+    index = {f.key: b for f, b in zip(futures, batches, strict=True)}
     rows: list[dict[str, Any] | None] = [None] * len(points)
-    bar, sim_s = _Progress(len(points), progress), 0.0
-    for done, future in enumerate(as_completed(futures), start=1):
-        i = index[future.key]
-        combination, path, strategy, seed = points[i]
+    bar, sim_s, done = _Progress(len(points), progress), 0.0, 0
+    for future in as_completed(futures):
+        batch = index[future.key]
         try:
-            summary = future.result()
-        except Exception as exc:  # the worker's own exception, re-raised here
+            summaries = future.result()
+        except Exception as exc:  # the worker itself failed (a run's own error comes as _RunFailed)
             client.cancel(futures)
             raise SweepError(
-                f"run {path}, {strategy}, seed {seed} {' '.join(sweep.overrides[combination])}: "
-                f"{type(exc).__name__}: {exc}"
+                f"runs {batch.start}-{batch.stop - 1} of the grid: {type(exc).__name__}: {exc}"
             ) from None
-        rows[i] = {**sweep.row_overrides(combination), **summary}
-        if sweep.record is not None:
-            rows[i]["record"] = str(sweep.record_path(i, path, strategy, seed))
-        if best is not None and done == 1:
-            check_metric(rows[i], best)
-        sim_s += summary["ticks"] * summary["sample_period_s"]
+        if isinstance(summaries, _RunFailed):
+            client.cancel(futures)
+            combination, path, strategy, seed = points[batch.start + summaries.index]
+            raise SweepError(
+                f"run {path}, {strategy}, seed {seed} {' '.join(sweep.overrides[combination])}: "
+                f"{summaries.error}"
+            )
+        for i, summary in zip(range(len(points))[batch], summaries, strict=True):
+            rows[i] = {**sweep.row_overrides(points[i][0]), **summary}
+            if records[i] is not None:
+                rows[i]["record"] = records[i]
+            done += 1
+            if best is not None and done == 1:
+                check_metric(rows[i], best)
+            sim_s += summary["ticks"] * summary["sample_period_s"]
         bar.update(done, sim_s)
     return rows
+
+
+#: Batches per worker: enough for the progress bar and for an even finish, few enough that Dask's
+#: cost per task stays small beside the runs.
+BATCHES_PER_WORKER = 8
+
+
+def _worker_count(client) -> int:
+    return max(len(client.scheduler_info(n_workers=-1)["workers"]), 1)
+
+
+def _batches(runs: int, workers: int) -> list[slice]:
+    """Consecutive slices of the grid's runs, about :data:`BATCHES_PER_WORKER` per worker."""
+    size = max(math.ceil(runs / (workers * BATCHES_PER_WORKER)), 1)
+    return [slice(start, min(start + size, runs)) for start in range(0, runs, size)]
 
 
 def _count(n: int, noun: str, plural: str = "") -> str:
@@ -491,7 +536,7 @@ def _run_on_cluster(sweep: Sweep, args: argparse.Namespace) -> tuple[list[dict[s
     try:
         client.run(_warm_up, sweep.kernels)
         startup_s = time.perf_counter() - start
-        workers = len(client.scheduler_info(n_workers=-1)["workers"])
+        workers = _worker_count(client)
         start = time.perf_counter()
         rows = run_sweep(sweep, client, best=args.best, progress=not args.no_progress)
         wall_s = time.perf_counter() - start

@@ -64,7 +64,7 @@ def drive_state(axis: AxisDrive) -> np.ndarray:
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def quantise_dac(u_v, q, half):
     """:func:`cnc_core.dac.quantise_dac` with its step ``q`` and ``half = 2**(bits-1)`` given (no NaN)."""
     scaled = u_v / q
@@ -75,13 +75,13 @@ def quantise_dac(u_v, q, half):
     return math.floor(scaled + 0.5) * q
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def branch_torque_nm(w, c, at):
     """:func:`cnc_core.friction.branch_torque_nm` of the branch stored at ``c[at:at + 4]``."""
     return c[at] * math.exp(-w * c[at + 1]) - c[at + 2] * math.expm1(-w * c[at + 3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _phi12(z):
     if z < 0.1:
         phi1 = 0.0
@@ -96,7 +96,7 @@ def _phi12(z):
     return -em1 / z, (z + em1) / (z * z)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _zoh(J, B, tau):
     """:func:`drive_plant_sim.drive.zoh_coefficients`."""
     z = B * tau / J
@@ -104,7 +104,7 @@ def _zoh(J, B, tau):
     return math.exp(-z), tau * phi1 / J, tau * phi1, tau * tau * phi2 / J
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _zero_crossing_time(c, w0, F):
     h = c[C_H]
     if F == 0.0 or (F > 0.0) == (w0 > 0.0):
@@ -115,7 +115,7 @@ def _zero_crossing_time(c, w0, F):
     return h if h < t else t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def encoder_position_mm(c, s):
     """The encoder's reading (mm) of the state ``s``: a frozen one, or floor(x cpr / pitch) pitch / cpr."""
     if s[S_FROZEN] != 0.0:
@@ -123,7 +123,7 @@ def encoder_position_mm(c, s):
     return math.floor(s[S_X] * c[C_CPR] / c[C_PITCH]) * c[C_PITCH] / c[C_CPR]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tachometer_rad_s(s):
     """The tachometer's reading (rad/s): a frozen one, or the true velocity plus its noise sample."""
     if s[S_FROZEN] != 0.0:
@@ -131,7 +131,7 @@ def tachometer_rad_s(s):
     return s[S_W] + s[S_NOISE]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def drive_step(c, s, command_v, load_torque_nm, standard_normal):
     """One period of one axis (:meth:`AxisDrive.step`): ``s`` advanced in place; ``standard_normal`` is
     the draw the Python step takes from the plant's generator for the next tachometer sample.
