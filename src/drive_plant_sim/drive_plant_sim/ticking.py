@@ -367,7 +367,9 @@ class WallClockTicks(_TickBook):
         both servos 20 ticks behind at tick 69, while they take the burst of lookahead references), a
         load the plant cannot tell from a death; one servo behind the others is dead or hung. So a
         one-axis machine has no such watchdog, and a servo that dies before its first command (which
-        arms it) is left to the runner, which sees its process exit.
+        arms it) is left to the runner, which sees its process exit. It is checked as each newer
+        command comes, not at the timer: late commands that come in a burst (a loaded host) trip it at
+        the one that is ``watchdog_ticks`` ahead of the silent axis, not at whichever came last.
     """
 
     def __init__(self, axes: Sequence[str], ticks: int, watchdog_ticks: int = 0) -> None:
@@ -379,6 +381,7 @@ class WallClockTicks(_TickBook):
         self._newest_tick = dict.fromkeys(self.axes, -1)
         self._periods_ns: list[int] = []
         self._last_ns: int | None = None
+        self._silent: str | None = None  #: the watchdog's reason, from the command that tripped it
 
     def start(self) -> None:
         """The wall timer runs from now on; its first tick publishes tick 0."""
@@ -396,22 +399,30 @@ class WallClockTicks(_TickBook):
         if tick > self._newest_tick[axis]:
             self._newest_tick[axis] = tick
             self._held[axis] = command_v
+            self._watch(axis, tick)
         return None
+
+    def _watch(self, axis: str, tick: int) -> None:
+        """The watchdog on a newer command of ``axis``: an axis whose newest command is ``watchdog_ticks``
+        older is silent. Only a newer command can make another axis that far behind, so this is the
+        one place to look."""
+        if self.watchdog_ticks <= 0 or self._silent is not None:
+            return
+        behind = tick - self.watchdog_ticks
+        silent = [a for a in self.axes if 0 <= self._newest_tick[a] <= behind]
+        if silent:
+            last = ", ".join(f"{_command_topic(a)} last for tick {self._newest_tick[a]}" for a in silent)
+            self._silent = (
+                f"no command within {self.watchdog_ticks} ticks of the wall clock at tick {self.tick}: "
+                f"{last}; {_command_topic(axis)} for tick {tick}"
+            )
 
     def note_rejected(self, axis: str, tick: int | None, reason: str) -> None:
         """Nothing to do: the newest good command stays held (a deadline miss if none came)."""
 
     def overdue(self) -> str | None:
         """The watchdog: why the run must stop (an axis silent for ``watchdog_ticks``), or None."""
-        if self.watchdog_ticks <= 0 or self.finished:
-            return None
-        newest = self._newest_tick
-        freshest = max(newest.values())
-        silent = [a for a in self.axes if newest[a] >= 0 and freshest - newest[a] >= self.watchdog_ticks]
-        if not silent:
-            return None
-        last = ", ".join(f"{_command_topic(a)} last for tick {self._newest_tick[a]}" for a in silent)
-        return f"no command within {self.watchdog_ticks} ticks of the wall clock at tick {self.tick}: {last}"
+        return None if self.finished else self._silent
 
     def due(self) -> bool:
         """Never on a command: the timer drives the ticks."""

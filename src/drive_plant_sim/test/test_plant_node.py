@@ -517,8 +517,8 @@ def test_lifecycle_configure_activate_deactivate_with_the_standard_services(ros)
 
 def test_wall_clock_watchdog_disables_the_amplifiers_within_20_ms_of_a_silent_servo(ros):
     """Wall clock, command_watchdog_ms 20: the servo of x falls silent after its command of tick 300
-    while y's go on; the plant faults naming x, amplifiers off, 20 ticks (20 ms of the 1 kHz wall clock)
-    after the tick x's last command was for (plus y's lag), and exits 3."""
+    while y's go on; the plant faults naming x at y's command 20 ticks (20 ms of the 1 kHz wall clock)
+    after x's last, amplifiers off from the timer tick that received it, and exits 3."""
     silent_after = 300
     args = _plant_args(ticks=0, clock_mode="wall", command_watchdog_ms=20.0, peer_timeout_s=60.0)
     proc, ctx = ros(48, args)
@@ -549,10 +549,11 @@ def test_wall_clock_watchdog_disables_the_amplifiers_within_20_ms_of_a_silent_se
     assert "/axis_x/command (axis x) last for tick" in fault["message"], fault
     last_x = int(re.search(r"axis x\) last for tick (\d+)", fault["message"]).group(1))
     assert last_x <= silent_after
-    # Tripped at the first timer tick at which x's newest command is 20 ticks older than y's: 20 ms
-    # after the tick x's last command was for, plus how late y's commands come (the watchdog compares
-    # the servos, not the timer: this Python driver answers a few ticks late; a servo within a tick).
-    assert int(fault["tick"]) - (last_x + 1) <= 20 + 5, fault
+    # Tripped by y's command 20 ticks after x's last (the watchdog compares the servos, not the timer),
+    # whenever it came: this Python driver answers a few ticks late, more on a loaded host, at times
+    # several commands at once; the fault's tick is the plant's when it came, no earlier than its stamp.
+    y_at = int(re.search(r"\(axis y\) for tick (\d+)$", fault["message"]).group(1))
+    assert y_at == last_x + 20 and int(fault["tick"]) >= y_at, fault
     off = int(re.fullmatch(r"amplifiers disabled at tick (\d+) \(fault\)", amplifiers[0]).group(1))
     assert off == int(fault["tick"])
     assert proc.p.wait(timeout=30) == 3

@@ -240,8 +240,28 @@ def test_the_wall_clock_watchdog_names_an_axis_silent_for_its_ticks():
             break
         book.advance()
     # x's newest command is of tick 4: silent 20 ticks (20 ms at 1 kHz) later, at tick 24.
-    assert book.tick == 24 and "/axis_x/command (axis x) last for tick 4" in reason and "axis y" not in reason
+    assert book.tick == 24 and reason.endswith(
+        "/axis_x/command (axis x) last for tick 4; /axis_y/command (axis y) for tick 24"
+    )
     assert WallClockTicks(("x",), ticks=0).overdue() is None  # 0: never
+
+
+def test_the_wall_clock_watchdog_trips_at_the_command_that_crosses_in_a_burst():
+    """x falls silent after tick 4; y's commands of ticks 5-30 come late and all at once (a loaded host):
+    the trip is y's of tick 24, 20 ticks after x's last, not the burst's last (of tick 30)."""
+    book = WallClockTicks(("x", "y"), ticks=0, watchdog_ticks=20)
+    book.start()
+    book.on_timer(0)
+    for k in range(31):
+        if k <= 4:
+            book.offer("x", k, 0.0)
+            book.offer("y", k, 0.0)
+        book.on_timer((k + 1) * 1_000_000)
+        assert book.overdue() is None  # every servo late at once: no trip
+        book.advance()
+    for k in range(5, 31):
+        book.offer("y", k, 0.0)
+    assert book.overdue().endswith("last for tick 4; /axis_y/command (axis y) for tick 24")
 
 
 def test_the_wall_clock_watchdog_does_not_trip_when_every_servo_stalls_at_once():
