@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 from array import array
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -261,12 +261,24 @@ class Engine:
     """Interpolator, per-axis servos and the plant of one machine, stepped in one process.
 
     ``Engine(config, path, strategy, seed=0, cutting=False, designs=None)``: the parameters of
-    :func:`prepare_run`; the program's warnings are in :attr:`program`.
+    :func:`prepare_run`; the program's warnings are in :attr:`program`. :meth:`from_prepared` builds
+    one on a run prepared already.
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         # One signature, prepare_run's (the graph runner reads the program the same way).
-        run = prepare_run(*args, **kwargs)
+        self._build(prepare_run(*args, **kwargs))
+
+    @classmethod
+    def from_prepared(cls, run: PreparedRun, seed: int) -> Engine:
+        """An engine of ``run`` (:func:`prepare_run`'s) with the plant seeded ``seed``: its own servos
+        and plant on the program, reference and plan of ``run``, which no run changes, so that runs
+        differing only in the seed share them (a sweep's: they cost a third of a compiled run)."""
+        engine = cls.__new__(cls)
+        engine._build(replace(run, setup=replace(run.setup, seed=seed)))
+        return engine
+
+    def _build(self, run: PreparedRun) -> None:
         self.config = config = run.config
         self.program, self.interpolator, self.designs, self.plan, self.setup = (
             run.program,

@@ -236,15 +236,22 @@ def run_point(
     kernels: str = "python",
 ) -> dict[str, Any]:
     """The summary ``cnc sim --json`` prints for this point, and with ``record`` the MCAP file ``cnc sim
-    --record`` writes; the task a Dask worker runs.
+    --record`` writes: one run of the grid (a worker runs them in batches, :func:`run_batch`).
 
     A worker designs the servo of a machine once (:mod:`axis_servo.design_cache`: the design depends on
     the axis model and the design settings, not on the path, strategy, seed or α). ``kernels``: what
     the engine steps with (:meth:`Engine.run`; the compiled kernels give the same bits).
     """
+    from .engine import prepare_run
+
+    return _run_prepared(prepare_run(config, path, strategy, seed, cutting), seed, record, kernels)
+
+
+def _run_prepared(prepared, seed: int, record: str | None, kernels: str) -> dict[str, Any]:
+    """The summary of an engine on ``prepared`` seeded ``seed`` (and its MCAP file with ``record``)."""
     from .engine import Engine
 
-    engine = Engine(config, path, strategy, seed=seed, cutting=cutting)
+    engine = Engine.from_prepared(prepared, seed)
     started = time.perf_counter()
     result = engine.run(kernels)
     if record is not None:
@@ -271,11 +278,18 @@ def run_batch(
     """:func:`run_point` of each ``(combination, path, strategy, seed, record)`` in turn, on the
     configurations by combination; the task a Dask worker runs. One task per run cost a compiled run's
     time again in Dask's scheduling and in sending the configuration; a batch sends each configuration
-    once. The first run that raises ends the batch (:class:`_RunFailed`)."""
+    once, and its runs that differ only in the seed share the program, the reference and the plan
+    (:meth:`Engine.from_prepared`). The first run that raises ends the batch (:class:`_RunFailed`)."""
+    from .engine import prepare_run
+
+    prepared: dict[tuple[int, str, str], Any] = {}
     rows = []
     for i, (combination, path, strategy, seed, record) in enumerate(points):
         try:
-            rows.append(run_point(configs[combination], path, strategy, seed, cutting, record, kernels))
+            key = (combination, path, strategy)
+            if key not in prepared:
+                prepared[key] = prepare_run(configs[combination], path, strategy, seed, cutting)
+            rows.append(_run_prepared(prepared[key], seed, record, kernels))
         except Exception as exc:  # reported on the client, naming the point
             return _RunFailed(i, f"{type(exc).__name__}: {exc}")
     return rows

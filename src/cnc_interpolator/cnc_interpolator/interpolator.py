@@ -305,8 +305,15 @@ class Interpolator:
         return (self.num_samples - 1) * self.settings.sample_period_s
 
     @cached_property
-    def _sampled(self) -> ReferenceState:
+    def sampled(self) -> ReferenceState:
+        """The reference of every tick (position, velocity, path length, feed, acceleration)."""
         return self.state_at(self.time_s)
+
+    @cached_property
+    def _positions(self) -> np.ndarray:
+        # The position alone, for a caller that needs nothing else (the engine, the plan): the rest of
+        # the state is three more arrays of a tick and two of an axis, 41 MB on a 10-minute program.
+        return self.state_at(self.time_s).position_mm
 
     @cached_property
     def time_s(self) -> np.ndarray:
@@ -315,25 +322,27 @@ class Interpolator:
 
     @property
     def position_mm(self) -> np.ndarray:
-        """Reference position per tick (mm), shape ``(num_samples, 2)``."""
-        return self._sampled.position_mm
+        """Reference position per tick (mm), shape ``(num_samples, 2)``: :attr:`sampled`'s once that is
+        computed, else computed and kept alone."""
+        sampled = self.__dict__.get("sampled")
+        return sampled.position_mm if sampled is not None else self._positions
 
     @property
     def velocity_mm_s(self) -> np.ndarray:
         """Reference axis velocity per tick (mm/s), shape ``(num_samples, 2)``."""
-        return self._sampled.velocity_mm_s
+        return self.sampled.velocity_mm_s
 
     @property
     def path_length_mm(self) -> np.ndarray:
         """Arc length ``s`` along the path per tick (mm)."""
-        return self._sampled.path_length_mm
+        return self.sampled.path_length_mm
 
     @property
     def feed_mm_s(self) -> np.ndarray:
         """Tangential feed ``ds/dt`` per tick (mm/s)."""
-        return self._sampled.feed_mm_s
+        return self.sampled.feed_mm_s
 
     @property
     def tangential_acceleration_mm_s2(self) -> np.ndarray:
         """Tangential acceleration per tick (mm/s^2)."""
-        return self._sampled.tangential_acceleration_mm_s2
+        return self.sampled.tangential_acceleration_mm_s2

@@ -52,8 +52,9 @@ class Program:
 
     def __init__(self, path: str, interpolator: Interpolator) -> None:
         self.path = path
-        self.position_m = (interpolator.position_mm * 1e-3).tolist()
-        self.velocity_m_s = (interpolator.velocity_mm_s * 1e-3).tolist()
+        state = interpolator.sampled  # position and velocity from one sampling
+        self.position_m = (state.position_mm * 1e-3).tolist()
+        self.velocity_m_s = (state.velocity_mm_s * 1e-3).tolist()
         self.num_samples = interpolator.num_samples
         self.sample_period_s = interpolator.settings.sample_period_s
         self.motion_ticks = (interpolator.motion_start_tick, interpolator.motion_end_tick)

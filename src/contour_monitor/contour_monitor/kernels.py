@@ -73,7 +73,7 @@ def _path_arrays(estimator: ContourErrorEstimator) -> tuple:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _closest(seg, j, x, y):
     """:meth:`_SegmentGeometry.closest` of segment ``j``: (distance, s, where, left)."""
     g = seg[j]
@@ -107,7 +107,7 @@ def _closest(seg, j, x, y):
     return abs(left), along, _INTERIOR, left
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cell(keys, offsets, key):
     """(start, stop) of the cell ``key``'s segments in the entries, (0, 0) for an empty cell."""
     at = np.searchsorted(keys, key)
@@ -116,7 +116,7 @@ def _cell(keys, offsets, key):
     return 0, 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _full_search(seg, distinct, x, y):
     """:meth:`_PathGeometry.full_search`: the first closest of the first segment of each shape."""
     bi, bd, bs, bw, bl = 0, math.inf, 0.0, _INTERIOR, 0.0
@@ -127,7 +127,7 @@ def _full_search(seg, distinct, x, y):
     return bi, bd, bs, bw, bl
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _window_search(seg, cum, closed, window, cap, i0, s_hint, x, y):
     """:meth:`ContourErrorEstimator._local_search`: the best of the window about segment ``i0``, ahead
     and then behind; with the evaluations and the first segment of the consecutive run evaluated."""
@@ -165,7 +165,7 @@ def _window_search(seg, cum, closed, window, cap, i0, s_hint, x, y):
     return bi, bd, bs, bw, bl, evals, j
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _near(lookup, keys, offsets, entries, x, y, bd, n, near, seen, stamp):
     """The segments listed near ``(x, y)`` into ``near``: their count, or -1 for "search every segment"
     (the inlined one-cell case of :meth:`ContourErrorEstimator._verify`, else
@@ -219,7 +219,7 @@ def _near(lookup, keys, offsets, entries, x, y, bd, n, near, seen, stamp):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _signed(seg, normals, orientation, bi, bd, bw, bl, x, y):
     """:meth:`_PathGeometry.signed`."""
     if bw == _INTERIOR:
@@ -268,7 +268,7 @@ def _contour_errors(
         last_s = cum[bi] + bs
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add(stats, v):
     """:meth:`RunningStatistics.update` (the value known finite)."""
     n = stats[_COUNT] + 1.0
