@@ -39,12 +39,23 @@ def _run_json(root: Path, script: str, args: list[str], out: Path) -> dict:
     return json.loads(out.read_text())
 
 
+def _engine_rtf(engine: dict) -> float:
+    """The Python engine's circle RTF with the full strategy, from either format of engine_speed.json
+    (since the compiled kernels it measures both, under ``runs``; like is compared with like)."""
+    if "strategies" in engine:
+        return engine["strategies"][STRATEGY]["rtf_median"]
+    return engine["runs"][f"circle {STRATEGY}"]["python_rtf_median"]
+
+
 def one_side(root: Path, scratch: Path) -> dict[str, float]:
     """Engine RTF (median of 3 circle runs with the full strategy), graph and floor RTF (one each)."""
-    engine = _run_json(root, "engine_speed.py", ["--repeats", "3"], scratch / "engine.json")
+    args = ["--repeats", "3"]
+    if "--no-first-run" in (root / "bench" / "engine_speed.py").read_text():
+        args += ["--no-first-run", "--path", "circle"]
+    engine = _run_json(root, "engine_speed.py", args, scratch / "engine.json")
     graph = _run_json(root, "graph_rtf.py", ["--repeats", "1"], scratch / "graph.json")
     return {
-        "engine_rtf": engine["strategies"][STRATEGY]["rtf_median"],
+        "engine_rtf": _engine_rtf(engine),
         "graph_rtf": graph["graph_rtf_median"],
         "floor_rtf": graph["floor_rtf_median"],
         "graph_over_floor": graph["graph_rtf_median"] / graph["floor_rtf_median"],

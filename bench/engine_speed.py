@@ -93,6 +93,7 @@ def main() -> None:
     parser.add_argument(
         "--output", type=Path, default=Path(__file__).parent / "results" / "engine_speed.json"
     )
+    parser.add_argument("--no-first-run", action="store_true", help="skip the first-run measurement")
     args = parser.parse_args()
     report = {
         "benchmark": "engine_speed",
@@ -106,8 +107,9 @@ def main() -> None:
             "load": list(os.getloadavg()),
         },
         "runs": measure(args.repeats, tuple(args.path or ("circle", "diamond"))),
-        "first_compiled_run": first_runs(),
     }
+    if not args.no_first_run:
+        report["first_compiled_run"] = first_runs()
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2))
