@@ -32,17 +32,6 @@ from .engine import Engine, RunResult
 
 __all__ = ["run_compiled"]
 
-_S_ENABLED = drive_kernels.S_ENABLED
-_S_X, _S_W, _S_FRICTION, _S_LOAD = (
-    drive_kernels.S_X,
-    drive_kernels.S_W,
-    drive_kernels.S_FRICTION,
-    drive_kernels.S_LOAD,
-)
-_S_FROZEN = drive_kernels.S_FROZEN
-_S_FROZEN_MM, _S_FROZEN_W = drive_kernels.S_FROZEN_MM, drive_kernels.S_FROZEN_W
-_SERVO_ENABLED, _SERVO_TRIPPED = servo_kernels.S_ENABLED, servo_kernels.S_TRIPPED
-
 #: The loop's outcome codes.
 _DONE, _NAN_COMMAND = 0, 1
 
@@ -93,34 +82,34 @@ def _run_ticks(
             )
             if not ok:
                 return _NAN_COMMAND, k
-            commands[i] = out[0]
+            commands[i] = out[servo_kernels.OUT_COMMAND]
             row = signals[k, i]
             row[0] = xm_m
             row[1] = wm
-            row[2] = s[_S_X] * 1e-3
-            row[3] = s[_S_W]
-            row[4] = s[_S_FRICTION] + s[_S_LOAD]
-            row[5] = out[0]
-            row[6] = out[1]
-            row[7] = out[2]
-            row[8] = out[3]
+            row[2] = s[drive_kernels.S_X] * 1e-3
+            row[3] = s[drive_kernels.S_W]
+            row[4] = s[drive_kernels.S_FRICTION] + s[drive_kernels.S_LOAD]
+            row[5] = out[servo_kernels.OUT_COMMAND]
+            row[6] = out[servo_kernels.OUT_E0]
+            row[7] = out[servo_kernels.OUT_E1]
+            row[8] = out[servo_kernels.OUT_E2]
         if fault[0] < 0:
             for i in range(axes):
-                if servo_s[i][_SERVO_TRIPPED] != 0.0:
+                if servo_s[i][servo_kernels.S_TRIPPED] != 0.0:
                     fault[0] = k
                     fault[1] = i
                     for j in range(axes):
-                        drive_s[j][_S_ENABLED] = 0.0
-                        servo_s[j][_SERVO_ENABLED] = 0.0
+                        drive_s[j][drive_kernels.S_ENABLED] = 0.0
+                        servo_s[j][servo_kernels.S_ENABLED] = 0.0
                     break
         for i in range(axes):
             drive_kernels.drive_step(drive_c[i], drive_s[i], commands[i], 0.0, noise[k, i])
         if k + 1 == freeze_tick:
             for i in range(axes):
                 s = drive_s[i]
-                s[_S_FROZEN_MM] = drive_kernels.encoder_position_mm(drive_c[i], s)
-                s[_S_FROZEN_W] = drive_kernels.tachometer_rad_s(s)
-                s[_S_FROZEN] = 1.0
+                s[drive_kernels.S_FROZEN_MM] = drive_kernels.encoder_position_mm(drive_c[i], s)
+                s[drive_kernels.S_FROZEN_W] = drive_kernels.tachometer_rad_s(s)
+                s[drive_kernels.S_FROZEN] = 1.0
     return _DONE, n
 
 

@@ -34,13 +34,7 @@ from drive_plant_sim.build import drive_plant, initial_positions_mm
 from drive_plant_sim.saturation import saturation_ticks
 
 from .plan import path_axes, plan_program, program_machine
-
-#: The per-tick code :meth:`Engine.run` can step with (see there).
-KERNELS = ("python", "compiled", "auto")
-
-#: From this many ticks ``Engine.run("auto")`` loads the compiled kernels in a process that has not:
-#: numba's import and the cache's load (0.8 s here) cost what the Python loop takes for about 25 000.
-AUTO_COMPILED_MIN_TICKS = 20_000
+from .preflight import AUTO_COMPILED_MIN_TICKS, CUTTING_NOT_COMPILED, KERNELS
 
 #: Ticks of the reference turned into Python floats at a time (bounded memory on a long program).
 _REFERENCE_CHUNK_TICKS = 4096
@@ -306,7 +300,8 @@ class Engine:
         reference); ``"compiled"``, the same ticks through numba (:mod:`cnc_bringup.compiled_engine`),
         equal to the last bit, where it applies (not with the cutting-force model); ``"auto"``,
         compiled where it applies and pays: in a process that has loaded the kernels already, or for a
-        run of at least :data:`AUTO_COMPILED_MIN_TICKS`; else Python. The choice changes no bit.
+        run of at least :data:`~cnc_bringup.preflight.AUTO_COMPILED_MIN_TICKS`; else Python. The choice
+        changes no bit.
         """
         if kernels not in KERNELS:
             raise ValueError(f"kernels must be one of {', '.join(KERNELS)}, got {kernels!r}")
@@ -322,9 +317,7 @@ class Engine:
 
     def compiled_unsupported(self) -> str | None:
         """Why this run cannot go through the compiled kernels, or None when it can."""
-        if self.plant.cutting is not None:
-            return "the cutting-force model (Section 5.2) is not compiled"
-        return None
+        return CUTTING_NOT_COMPILED if self.plant.cutting is not None else None
 
     def _run_python(self) -> RunResult:
         """The tick loop on the cores' Python code (per-tick hot path: the engine's, every tick)."""

@@ -85,21 +85,29 @@ def check_run_environment(record: Path | None, environ: Mapping[str, str] = os.e
     check_record_path(record)
 
 
-#: ``--kernels`` (:meth:`cnc_bringup.engine.Engine.run`): what each value steps the ticks with.
-KERNELS_HELP = (
-    "python: the nodes' own code (the reference); compiled: the same ticks through numba, equal to the "
-    "last bit (its import and cache load cost about 0.8 s); auto: compiled where it applies (not with "
-    "--cutting) and pays (kernels already loaded, or a run of 20 000 ticks or more)"
-)
+#: What :meth:`cnc_bringup.engine.Engine.run` can step the ticks with (``--kernels``). Here, not in the
+#: engine, so that the CLI's parsers name them without importing NumPy.
+KERNELS = ("python", "compiled", "auto")
+
+#: From this many ticks ``"auto"`` loads the compiled kernels in a process that has not: numba's import
+#: and the cache's load (0.8 s here) cost what the Python loop takes for about 25 000.
+AUTO_COMPILED_MIN_TICKS = 20_000
+
+#: Why a run with the cutting-force model cannot be compiled (:meth:`Engine.compiled_unsupported`).
+CUTTING_NOT_COMPILED = "the cutting-force model (Section 5.2) is not compiled"
 
 
 def add_kernels_argument(parser, default: str) -> None:
     """``--kernels {python,compiled,auto}`` on ``parser`` (argparse)."""
+    ticks = f"{AUTO_COMPILED_MIN_TICKS:_}".replace("_", " ")
     parser.add_argument(
         "--kernels",
-        choices=("python", "compiled", "auto"),
+        choices=KERNELS,
         default=default,
-        help=f"{KERNELS_HELP} (default {default})",
+        help="python: the nodes' own code (the reference); compiled: the same ticks through numba, equal "
+        "to the last bit (its import and cache load cost about 0.8 s); auto: compiled where it applies "
+        f"(not with --cutting) and pays (kernels already loaded, or a run of {ticks} ticks or more) "
+        f"(default {default})",
     )
 
 
@@ -107,6 +115,6 @@ def check_kernels(kernels: str, cutting: bool) -> None:
     """:class:`InputError` for ``--kernels compiled`` with ``--cutting``, before any run."""
     if kernels == "compiled" and cutting:
         raise InputError(
-            "--kernels compiled: the cutting-force model (Section 5.2) is not compiled; use --kernels auto "
-            "(which runs it in Python) or python"
+            f"--kernels compiled: {CUTTING_NOT_COMPILED}; "
+            "use --kernels auto (which runs it in Python) or python"
         )

@@ -275,8 +275,8 @@ def run_batch(
     cutting: bool,
     kernels: str,
 ) -> list[dict[str, Any]] | _RunFailed:
-    """:func:`run_point` of each ``(combination, path, strategy, seed, record)`` in turn, on the
-    configurations by combination; the task a Dask worker runs. One task per run cost a compiled run's
+    """What :func:`run_point` gives for each ``(combination, path, strategy, seed, record)`` in turn,
+    on the configurations by combination; the task a Dask worker runs. One task per run cost a compiled run's
     time again in Dask's scheduling and in sending the configuration; a batch sends each configuration
     once, and its runs that differ only in the seed share the program, the reference and the plan
     (:meth:`Engine.from_prepared`). The first run that raises ends the batch (:class:`_RunFailed`)."""

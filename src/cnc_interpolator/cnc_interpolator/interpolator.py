@@ -35,7 +35,7 @@ from typing import NamedTuple
 import numpy as np
 
 from cnc_interpolator.feed_profile import FeedProfile
-from cnc_interpolator.toolpath import Toolpath, turn_angle_deg
+from cnc_interpolator.toolpath import Toolpath, indices_by_group, turn_angle_deg
 
 __all__ = ["Interpolator", "InterpolatorSettings", "MotionBlock", "ReferenceState"]
 
@@ -255,14 +255,8 @@ class Interpolator:
         a = np.zeros_like(tm)
         if self.blocks:
             idx = np.clip(np.searchsorted(self._block_starts, tm, side="right") - 1, 0, len(self.blocks) - 1)
-            # Each block's ticks, in their order, from one stable sort (a mask per block cost blocks ×
-            # ticks comparisons: 1.3 s of a 10-minute pocket with 1 800 blocks).
-            order = np.argsort(idx, kind="stable")
-            bounds = np.searchsorted(idx[order], np.arange(len(self.blocks) + 1))
-            for b_i, block in enumerate(self.blocks):
-                if bounds[b_i] == bounds[b_i + 1]:
-                    continue
-                mask = order[bounds[b_i] : bounds[b_i + 1]]
+            for b_i, mask in indices_by_group(idx, len(self.blocks)):
+                block = self.blocks[b_i]
                 sb, vb, ab, _ = block.profile.evaluate(tm[mask] - block.start_time_s)
                 s[mask] = block.path_start_mm + sb
                 v[mask] = vb

@@ -299,14 +299,8 @@ class Toolpath:
         dim = self.dimension
         points = np.empty((flat.size, dim))
         tangents = np.empty((flat.size, dim))
-        # The samples of each segment, in their order, from one stable sort: a mask per segment cost
-        # segments × samples comparisons (12 s of a 10-minute pocket's 18, 1 800 segments × 730 000 ticks).
-        order = np.argsort(idx, kind="stable")
-        bounds = np.searchsorted(idx[order], np.arange(len(self.segments) + 1))
-        for i, seg in enumerate(self.segments):
-            if bounds[i] == bounds[i + 1]:
-                continue
-            mask = order[bounds[i] : bounds[i + 1]]
+        for i, mask in indices_by_group(idx, len(self.segments)):
+            seg = self.segments[i]
             L = seg.length
             u = np.zeros(len(mask)) if L == 0.0 else np.clip((flat[mask] - cum[i]) / L, 0.0, 1.0)
             if dim == 3:
@@ -326,6 +320,16 @@ class Toolpath:
                 tangents[mask, 1] = sign * c
         shape = s_arr.shape + (dim,)
         return points.reshape(shape), tangents.reshape(shape)
+
+
+def indices_by_group(group: np.ndarray, groups: int) -> list[tuple[int, np.ndarray]]:
+    """``(g, the indices i with group[i] == g, in increasing order)`` for every non-empty g of
+    ``range(groups)``: the elements a mask ``group == g`` selects, from one stable sort. A mask per
+    group cost groups × elements comparisons (12 s of a 10-minute pocket's 18 in the toolpath's
+    sampling, 1 800 segments × 730 000 ticks)."""
+    order = np.argsort(group, kind="stable")
+    bounds = np.searchsorted(group[order], np.arange(groups + 1))
+    return [(g, order[bounds[g] : bounds[g + 1]]) for g in range(groups) if bounds[g] < bounds[g + 1]]
 
 
 def turn_angle_deg(t0: np.ndarray, t1: np.ndarray) -> float:

@@ -166,25 +166,28 @@ def _window_search(seg, cum, closed, window, cap, i0, s_hint, x, y):
 
 
 @njit(cache=True, inline="always")
+def _one_cell(keys, offsets, entries, key, near):
+    """The segments of cell ``key`` into ``near``: their count (a cell lists a segment once)."""
+    lo, hi = _cell(keys, offsets, key)
+    near[: hi - lo] = entries[lo:hi]
+    return hi - lo
+
+
+@njit(cache=True, inline="always")
 def _near(lookup, keys, offsets, entries, x, y, bd, n, near, seen, stamp):
     """The segments listed near ``(x, y)`` into ``near``: their count, or -1 for "search every segment"
     (the inlined one-cell case of :meth:`ContourErrorEstimator._verify`, else
     :meth:`_SegmentGrid.segments_near` with the same de-duplication in the same order)."""
     x0, y0, inv = lookup[0], lookup[1], lookup[2]
     nx, ny, eps = int(lookup[3]), int(lookup[4]), lookup[5]
-    count = 0
-    r = (bd + eps) * inv
+    rr = bd + eps
+    r = rr * inv
     fx = (x - x0) * inv
     fy = (y - y0) * inv
     ix = int(fx)
     iy = int(fy)
     if fx >= 0.0 and ix < nx and fy >= 0.0 and iy < ny and r < fx - ix < 1.0 - r and r < fy - iy < 1.0 - r:
-        lo, hi = _cell(keys, offsets, ix * ny + iy)
-        for e in range(lo, hi):
-            near[count] = entries[e]
-            count += 1
-        return count
-    rr = bd + eps
+        return _one_cell(keys, offsets, entries, ix * ny + iy, near)
     fx0 = (x - rr - x0) * inv
     fx1 = (x + rr - x0) * inv
     fy0 = (y - rr - y0) * inv
@@ -198,15 +201,12 @@ def _near(lookup, keys, offsets, entries, x, y, bd, n, near, seen, stamp):
     if ix0 > ix1 or iy0 > iy1:
         return 0
     if ix0 == ix1 and iy0 == iy1:
-        lo, hi = _cell(keys, offsets, ix0 * ny + iy0)
-        for e in range(lo, hi):
-            near[count] = entries[e]
-            count += 1
-        return count
+        return _one_cell(keys, offsets, entries, ix0 * ny + iy0, near)
     cols = ix1 - ix0 + 1
     rows = iy1 - iy0 + 1
     if cols * rows > n or 4 * cols * rows > nx * ny:
         return -1
+    count = 0
     for cx in range(ix0, ix1 + 1):
         for cy in range(iy0, iy1 + 1):
             lo, hi = _cell(keys, offsets, cx * ny + cy)
