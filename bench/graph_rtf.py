@@ -1,10 +1,11 @@
 """Real-time factor of the whole node graph against the floor set by the middleware, in one run.
 
 Alternates, ``--repeats`` times: one `cnc run` of the paper's circle (every node its own process,
-recorder and monitor included, lockstep) and one run of ``middleware_floor.py`` (the same plant/servo
-message pattern with no computation). Reports the medians and their ratio, and writes them to
-``bench/results/graph_rtf.json`` (cited in the README). Alternating keeps a slow spell of the machine
-from landing on one side only.
+recorder and monitor included, lockstep), one `cnc run --compose` of the same (every node in one
+process, on one thread) and one run of ``middleware_floor.py`` (the same plant/servo message pattern
+with no computation). Reports the medians and their ratios, with each mode's start-up and shut-down, and
+writes them to ``bench/results/graph_rtf.json`` (cited in the README). Alternating keeps a slow spell of
+the machine from landing on one side only.
 
     .venv/bin/python bench/graph_rtf.py [--repeats 5]
 """
@@ -35,17 +36,25 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=Path(__file__).parent / "results" / "graph_rtf.json")
     args = parser.parse_args()
     config = load_config()
-    graph, floor, cpu = [], [], []
-    base = 150 + os.getpid() % 40
+    graph, composed, floor, cpu, composed_cpu = [], [], [], [], []
+    stages: dict[str, list[tuple[float, float]]] = {"process_per_node": [], "composed": []}
+    base = 110 + os.getpid() % 30
     for i in range(args.repeats):
-        runner = GraphRunner(config, "circle", STRATEGY, seed=i, progress=False, domain_id=base + 2 * i)
-        summary = runner.run().summary
-        graph.append(summary["rtf"])
-        cpu.append(summary["cpu_us_per_tick"])
-        env = dict(os.environ, ROS_DOMAIN_ID=str(base + 2 * i + 1), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        modes = (("process_per_node", graph, cpu, 0), ("composed", composed, composed_cpu, 1))
+        for mode, rtfs, cpus, offset in modes:
+            options = {"seed": i, "progress": False, "domain_id": base + 3 * i + offset}
+            runner = GraphRunner(config, "circle", STRATEGY, compose=mode == "composed", **options)
+            summary = runner.run().summary
+            rtfs.append(summary["rtf"])
+            cpus.append(summary["cpu_us_per_tick"])
+            stages[mode].append((summary["startup_s"], summary["shutdown_s"]))
+        env = dict(os.environ, ROS_DOMAIN_ID=str(base + 3 * i + 2), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         wall = middleware_floor.one_repeat(args.floor_ticks, env, 20.0)
         floor.append(args.floor_ticks * middleware_floor.PERIOD_NS * 1e-9 / wall)
-        print(f"repeat {i}: graph {graph[-1]:.3f}x, floor {floor[-1]:.3f}x", file=sys.stderr)
+        print(
+            f"repeat {i}: graph {graph[-1]:.3f}x, composed {composed[-1]:.3f}x, floor {floor[-1]:.3f}x",
+            file=sys.stderr,
+        )
     report = {
         "benchmark": "graph_rtf",
         "path": "circle",
@@ -57,6 +66,14 @@ def main() -> None:
         "floor_rtf_median": statistics.median(floor),
         "ratio_of_medians": statistics.median(graph) / statistics.median(floor),
         "cpu_us_per_tick_median": {node: statistics.median(c[node] for c in cpu) for node in cpu[0]},
+        "composed_rtf": composed,
+        "composed_rtf_median": statistics.median(composed),
+        "composed_over_graph_median_per_repeat": statistics.median(
+            c / g for c, g in zip(composed, graph, strict=True)
+        ),
+        "composed_cpu_us_per_tick_median": statistics.median(c["composed"] for c in composed_cpu),
+        "startup_s_median": {m: statistics.median(s for s, _ in v) for m, v in stages.items()},
+        "shutdown_s_median": {m: statistics.median(s for _, s in v) for m, v in stages.items()},
         "machine": {"cpus": os.cpu_count()},
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,9 @@
 The plant's ``feedback_frozen_from_tick`` freezes its encoders and tachometers mid-circle. The servo
 that trips reports it on /diagnostics and has the plant disable every amplifier before the command of
 that tick is applied (``/plant/disable_amplifiers``), so that the graph's run equals the engine's bit for
-bit, trip included. Own ROS_DOMAIN_IDs (107-108), localhost discovery; no process may be left.
+bit, trip included; composed into one process (``compose``) as well, where that call goes to the plant's
+service in the same thread directly (over DDS it would wait its whole 5 s timeout for the thread that is
+to answer). Own ROS_DOMAIN_IDs (107-109), localhost discovery; no process may be left.
 """
 
 import numpy as np
@@ -25,9 +27,10 @@ FROZEN_FROM = 1500  # mid-circle (the motion runs from tick 880 to 2299)
 ERROR_LEVEL = 2  # diagnostic_msgs/DiagnosticStatus.ERROR
 
 
-def test_frozen_feedback_trips_the_graph_as_the_engine(tmp_path):
+@pytest.mark.parametrize("compose", [False, True], ids=["process-per-node", "composed"])
+def test_frozen_feedback_trips_the_graph_as_the_engine(tmp_path, compose):
     config = load_config()
-    domain = 107
+    domain = 109 if compose else 107
     runner = GraphRunner(
         config,
         "circle",
@@ -36,11 +39,13 @@ def test_frozen_feedback_trips_the_graph_as_the_engine(tmp_path):
         progress=False,
         domain_id=domain,
         feedback_frozen_from_tick=FROZEN_FROM,
+        compose=compose,
     )
     try:
         summary = runner.run().summary
     finally:
         runner.stop_all()
+    assert summary["composed"] is compose
     assert wait_gone(domain) == []
     engine = Engine(config, "circle", STRATEGY)
     engine.plant.feedback_frozen_from_tick = FROZEN_FROM

@@ -27,6 +27,7 @@ setup(
     entry_points={
         "console_scripts": [
             "cnc = cnc_bringup.cli:main",
+            "composed_graph = cnc_bringup.container:main",
         ],
     },
 )

@@ -211,6 +211,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--clock", choices=("lockstep", "wall"), default="lockstep", help="lockstep (default) or 1 kHz wall"
     )
+    p.add_argument(
+        "--compose",
+        action="store_true",
+        help="every node in one process on one thread, as a component container (lockstep only)",
+    )
     _add_config(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -218,6 +223,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_graph(args: argparse.Namespace) -> int:
+    if args.compose and args.clock != "lockstep":
+        raise InputError("--compose: a composed graph runs in lockstep only (drop --clock wall)")
     # Before .graph is imported: loading rclpy's librcl exits at once (code 102) on an unknown RMW.
     check_seed(args.seed)
     check_run_environment(args.record)
@@ -232,6 +239,7 @@ def _run_graph(args: argparse.Namespace) -> int:
         record=args.record,
         clock_mode=args.clock,
         progress=not args.no_progress,
+        compose=args.compose,
     )
     _print_warnings(args, runner.program)
     try:

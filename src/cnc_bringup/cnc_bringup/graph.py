@@ -49,7 +49,10 @@ EXECUTABLES = {
     "interpolator": ("cnc_interpolator", "interpolator"),
     "servo": ("axis_servo", "servo"),
     "plant": ("drive_plant_sim", "plant"),
+    "composed": ("cnc_bringup", "composed_graph"),
 }
+#: The one process of a composed graph (``compose``): every node in it, on one thread.
+COMPOSED = "composed"
 #: Exit codes of a node that ended cleanly, on its own or on SIGINT.
 CLEAN_EXITS = (0, -signal.SIGINT, 130)
 
@@ -120,6 +123,9 @@ class GraphRunner:
         The graph's ROS_DOMAIN_ID (default: :func:`pick_domain_id`).
     feedback_frozen_from_tick
         Fault injection: the plant's sensors freeze from this tick on (0: never).
+    compose
+        Every node in one process on one thread (:mod:`cnc_bringup.container`), as a component
+        container runs them, instead of a process per node; lockstep only.
     """
 
     #: Seconds to wait for discovery and the first tick.
@@ -164,13 +170,17 @@ class GraphRunner:
         progress: bool = True,
         domain_id: int | None = None,
         feedback_frozen_from_tick: int = 0,
+        compose: bool = False,
         **program: Any,
     ) -> None:
+        if compose and clock_mode != "lockstep":
+            raise GraphError("a composed graph (--compose) runs in lockstep only, not with --clock wall")
         run = prepare_run(config, path, strategy, **program)
         self.config, self.program, self.plan, self.setup = run.config, run.program, run.plan, run.setup
         self.feedback_frozen_from_tick = feedback_frozen_from_tick
         self.record = record
         self.clock_mode = clock_mode
+        self.compose = compose
         self.progress = progress
         self.domain_id = pick_domain_id() if domain_id is None else domain_id
         self.processes: list[NodeProcess] = []
@@ -228,7 +238,7 @@ class GraphRunner:
         """
         self._background_nice(0)  # their teardown is the run's end now (a lower value may be refused)
         plant = [p for p in self.processes if p.name == "plant"]
-        recorder = [p for p in self.processes if p.name == "recorder"]
+        recorder = [p for p in self.processes if p.name in ("recorder", COMPOSED)]
         nodes = [p for p in self.processes if p not in plant and p not in recorder]
         if not failing:
             stop_processes([[p] for p in plant + nodes + recorder], grace_s=self.GRACE_S)
@@ -237,7 +247,7 @@ class GraphRunner:
 
         def may_kill(proc: NodeProcess) -> bool:
             late = time.monotonic() - began >= self.FAILING_RECORDER_KILL_AFTER_S
-            return proc.name != "recorder" or late or self._recording_closed()
+            return proc.name not in ("recorder", COMPOSED) or late or self._recording_closed()
 
         killed = stop_processes_within(
             [plant, nodes + recorder],
@@ -247,7 +257,8 @@ class GraphRunner:
             grace_s=self.GRACE_S,
         )
         self.killed_in_teardown = [p.name for p in killed]
-        self.recording_cut = any(p.name == "recorder" for p in killed) and not self._recording_closed()
+        recorder_killed = any(p.name in ("recorder", COMPOSED) for p in killed)
+        self.recording_cut = recorder_killed and not self._recording_closed()
 
     def _recording_closed(self) -> bool:
         """The ``--record`` file (or the run's own) ends with the MCAP magic: the recorder wrote its footer,
@@ -377,20 +388,27 @@ class GraphRunner:
         return GraphRun(summary, None if self.record is None else recording)
 
     def _start_graph(self, watcher: _ProgressWatcher, ros: list[str], workdir: Path) -> None:
+        axes = self.plan.axes
+        if self.compose:
+            self._start(COMPOSED, COMPOSED, ros, workdir)
+        else:
+            self._start_nodes(ros, workdir)
+        self._wait_for_recorder(watcher, [*publishers_before_the_plant(axes), *PLANT_PUBLISHED])
+        self._background_nice(self.BACKGROUND_NICENESS)
+        self._activate_plant(watcher)
+
+    def _start_nodes(self, ros: list[str], workdir: Path) -> None:
+        """One process per node."""
         self._start("recorder", "recorder", ros, workdir)
         self._start("monitor", "monitor", ros, workdir)
         self._start("interpolator", "interpolator", ros, workdir)
-        axes = self.plan.axes
-        for a in axes:
+        for a in self.plan.axes:
             self._start(f"servo_{a}", "servo", [*ros, "-r", f"__ns:={servo_namespace(a)}"], workdir)
         # The plant starts with the others, unconfigured (autostart off), so that its import and set-up
         # overlap theirs; the ticks start only with its activation, once the recorder has matched every
         # publisher of the graph (the plant's own included), so that the first messages of every topic
         # are recorded.
         self._start("plant", "plant", ros, workdir)
-        self._wait_for_recorder(watcher, [*publishers_before_the_plant(axes), *PLANT_PUBLISHED])
-        self._background_nice(self.BACKGROUND_NICENESS)
-        self._activate_plant(watcher)
 
     def _interrupt_the_run(self, watcher: _ProgressWatcher) -> None:
         """Ctrl-C or SIGTERM: end the ticks by the plant's lifecycle shutdown (its publishers stay up
@@ -405,6 +423,15 @@ class GraphRunner:
             shutdown = Transition(label="shutdown")
             if not plant.change(shutdown, State.PRIMARY_STATE_FINALIZED, watcher, deadline):
                 return
+        # The plant answers the shutdown after its "run interrupted" went out, and says nothing when no
+        # tick had: interrupted between its activation and the first tick seen, wait for it briefly.
+        # (That wait was the whole INTERRUPT_DRAIN_S: seen with the composed graph, Ctrl-C 1 s after
+        # its start.)
+        said_by = deadline if "first_tick" in self._moments else time.monotonic() + self.QUIET_S
+        while "interrupted" not in watcher.diagnostics and time.monotonic() < said_by:
+            watcher.spin_once(0.02)
+        if "interrupted" not in watcher.diagnostics and "first_tick" not in self._moments:
+            return  # no tick went out: nothing to drain
         # Every tick 0 .. T the plant published, T from its "run interrupted": a sample the recorder
         # missed comes again only on the writer's next heartbeat (FastDDS: every 3 s), so counts
         # that stand still are not enough.
@@ -460,7 +487,7 @@ class GraphRunner:
                         f"{self.START_TIMEOUT_S:.0f} s"
                     )
                 if not reached:
-                    node = next(p for p in self.processes if p.name == "plant")
+                    node = next(p for p in self.processes if p.name in ("plant", COMPOSED))
                     raise GraphError(f"the plant refused its lifecycle transition {label}:\n{node.tail()}")
 
     def _check_exits(self) -> tuple[dict[str, str], list[str]]:
@@ -589,6 +616,7 @@ class GraphRunner:
                 "rtf": self.plan.sim_s / wall_s if wall_s > 0 else float("inf"),
                 "dropped_ticks": dropped,
                 "clock": self.clock_mode,
+                "composed": self.compose,
                 "message_counts": rec.message_counts,
                 "domain_id": self.domain_id,
                 "cpu_us_per_tick": self.cpu_us_per_tick,

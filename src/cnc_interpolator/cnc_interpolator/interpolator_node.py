@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import json
 import sys
+from typing import Any
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -54,7 +55,7 @@ from cnc_ros.polled_spin import run_polled_node
 from cnc_ros.process import init_node_process, node_main
 from cnc_ros.wire import JointStateEncoder, WireFormatError, decode_clock
 
-__all__ = ["InterpolatorNode", "main"]
+__all__ = ["InterpolatorNode", "ProgramError", "main", "make_interpolator"]
 
 #: How often the node wakes to read /clock and publish ahead (s); hold_lookahead_ticks must cover it
 #: at the fastest tick rate (500 ticks at 5x real time: 0.1 s).
@@ -167,18 +168,19 @@ class InterpolatorNode(Node):
         return response
 
 
-class _ProgramError(Exception):
+class ProgramError(Exception):
     """The program the node is to start with cannot be loaded."""
 
 
-def _start() -> InterpolatorNode:
-    """The node; a bad parameter refuses as itself, any other error of the start as the program's."""
+def make_interpolator(**kwargs: Any) -> InterpolatorNode:
+    """The node (``kwargs`` as rclpy's ``Node``); a bad parameter refuses as itself, any other error of
+    the start as the program's (:class:`ProgramError`)."""
     try:
-        return InterpolatorNode()
+        return InterpolatorNode(**kwargs)
     except ParameterError:
         raise
     except (GCodeError, OSError, ValueError) as exc:
-        raise _ProgramError(f"cannot load the program: {exc}") from None
+        raise ProgramError(f"cannot load the program: {exc}") from None
 
 
 @node_main
@@ -186,7 +188,7 @@ def main(args: list[str] | None = None) -> int:
     """``interpolator --ros-args ...``: the node, polled (:func:`~cnc_ros.polled_spin.run_polled_node`)."""
     init_node_process(args)
     # Off the critical path: a lookahead of many ticks lets it wake every few ms, not every tick.
-    return run_polled_node("interpolator", _start, POLL_PERIOD_S, (ParameterError, _ProgramError))
+    return run_polled_node("interpolator", make_interpolator, POLL_PERIOD_S, (ParameterError, ProgramError))
 
 
 if __name__ == "__main__":

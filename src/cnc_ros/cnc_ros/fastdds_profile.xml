@@ -12,6 +12,11 @@
   one after another over 1-3 s (each imports numpy and rclpy first): two that missed each other's first
   announcements match only at the next 3 s one, and the plant's first tick waits for every match.
   30 announcements 100 ms apart cover the whole start-up of a graph.
+  FastDDS keeps at most max_samples samples in a reader's or writer's history, 5000 by default, whatever
+  depth the QoS asks for: a reader of /cnc/reference (depth 30 000: cnc_ros.contract) that had not yet
+  taken the interpolator's first burst of 10 000 ticks lost ticks 5000 on for good, and the composed
+  graph stalled at tick 5000. The limit is raised to the contract's deepest history; the samples are
+  allocated as they come, not up front.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -31,6 +36,11 @@
       </rtps>
     </participant>
     <data_writer profile_name="cnc_emulator_writer" is_default_profile="true">
+      <topic>
+        <resourceLimitsQos>
+          <max_samples>30000</max_samples>
+        </resourceLimitsQos>
+      </topic>
       <times>
         <heartbeatPeriod>
           <sec>0</sec>
@@ -38,5 +48,12 @@
         </heartbeatPeriod>
       </times>
     </data_writer>
+    <data_reader profile_name="cnc_emulator_reader" is_default_profile="true">
+      <topic>
+        <resourceLimitsQos>
+          <max_samples>30000</max_samples>
+        </resourceLimitsQos>
+      </topic>
+    </data_reader>
   </profiles>
 </dds>

@@ -34,6 +34,7 @@ from rclpy.client import Client
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.service import Service
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 from std_srvs.srv import SetBool
@@ -41,7 +42,7 @@ from std_srvs.srv import SetBool
 from cnc_ros.contract import AMPLIFIERS_SERVICE
 from cnc_ros.polled_spin import spin_ready_callbacks, take_queued
 
-__all__ = ["AmplifierStateLink", "LockstepShutdown", "LockstepWaitSet", "call_service"]
+__all__ = ["AmplifierStateLink", "LockstepShutdown", "LockstepWaitSet", "call_service", "serve_in_process"]
 
 
 class LockstepShutdown(Exception):  # noqa: N818 - not an error: a request to stop
@@ -88,9 +89,7 @@ class LockstepWaitSet:
         self.executor_every = int(executor_every)
         self._services = list(node.services)
         self._sigint_gc = SignalHandlerGuardCondition(context=self.context)
-        self._wait_set = _rclpy.WaitSet(
-            len(self.subscriptions), 1, 0, 0, len(self._services), 0, self.context.handle
-        )
+        self._wait_set, self._wait_set_size = None, (-1, -1)
         self._count = 0
         # Everything allocated so far (modules, numpy, rclpy, the node) lives for the whole run: move it
         # out of the collector's reach, so that the collections the per-tick allocations trigger scan
@@ -123,6 +122,17 @@ class LockstepWaitSet:
         if not self.context.ok():
             raise LockstepShutdown("context shut down")
 
+    def watched(self) -> tuple[list[Subscription], list[Service]]:
+        """The subscriptions whose messages :meth:`dispatch` takes, and the services it wakes for."""
+        return self.subscriptions, self._services
+
+    def _sized_wait_set(self, subscriptions: int, services: int):
+        """The reused rcl wait set, made anew only when the number of entities watched changed."""
+        if self._wait_set_size != (subscriptions, services):
+            self._wait_set = _rclpy.WaitSet(subscriptions, 1, 0, 0, services, 0, self.context.handle)
+            self._wait_set_size = (subscriptions, services)
+        return self._wait_set
+
     def spin_executor(self, callbacks: int = 5) -> None:
         """Run ready executor work (services, parameters, timers): ``callbacks`` zero-timeout spins."""
         if not spin_ready_callbacks(self.executor, self.context, callbacks):
@@ -142,12 +152,12 @@ class LockstepWaitSet:
             When the context is shut down (signal or ``rclpy.shutdown``).
         """
         self._check_context()
-        ws = self._wait_set
+        subs, services = self.watched()
+        ws = self._sized_wait_set(len(subs), len(services))
         ws.clear_entities()
-        subs = self.subscriptions
         for sub in subs:
             ws.add_subscription(sub.handle)
-        for srv in self._services:
+        for srv in services:
             ws.add_service(srv.handle)
         ws.add_guard_condition(self._sigint_gc.handle)
         timeout_ns = -1 if timeout_s is None else max(0, int(timeout_s * 1e9))
@@ -165,7 +175,7 @@ class LockstepWaitSet:
         self._count += 1
         if ws.get_ready_entities("guard_condition"):  # the signal guard is the only one
             raise LockstepShutdown("signal received")
-        if self._services and ws.get_ready_entities("service"):
+        if services and ws.get_ready_entities("service"):
             self.spin_executor()
         elif self.executor_every > 0 and self._count % self.executor_every == 0:
             self.spin_executor(1)
@@ -193,14 +203,40 @@ class LockstepWaitSet:
                 return True
 
 
+#: The services :func:`call_service` calls directly: (context, resolved name) -> the service.
+_SERVED_HERE: dict[tuple[object, str], Service] = {}
+
+
+def serve_in_process(nodes: Sequence[Node], served: bool = True) -> None:
+    """Let :func:`call_service` call the services of ``nodes`` directly, as a function (``served``
+    false: no longer).
+
+    For nodes composed into one process on one thread (:class:`cnc_ros.composition.ComposedWaitSet`):
+    there, waiting for the answer of a service of the same process would wait for the thread that is to
+    answer it. A component container's intra-process call does the same: the server's callback runs in
+    the caller's thread, with the request as it is.
+    """
+    for node in nodes:
+        for service in node.services:
+            key = (node.context, service.service_name)
+            if served:
+                _SERVED_HERE[key] = service
+            else:
+                _SERVED_HERE.pop(key, None)
+
+
 def call_service(client: Client, request: object, timeout_s: float) -> object | None:
     """Send ``request`` and wait for the response here, without an executor; None after ``timeout_s``.
 
     For a call made from inside a callback of the lockstep loop, whose next message must not go out
     before the service has acted (a servo's trip: the plant disables the amplifiers before it takes the
     command of the tick). Its own wait set holds only the client, so nothing else is taken meanwhile.
-    None at once when no server is there.
+    None at once when no server is there. A service of this process (:func:`serve_in_process`) is
+    called directly.
     """
+    served = _SERVED_HERE.get((client.context, client.service_name))
+    if served is not None:
+        return served.callback(request, served.srv_type.Response())
     if not client.service_is_ready():
         return None
     context = client.context

@@ -8,7 +8,6 @@ import time
 
 import pytest
 import rclpy
-from rclpy.context import Context
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -18,18 +17,6 @@ from cnc_ros.lockstep import LockstepShutdown, LockstepWaitSet
 
 DOMAIN = 40
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-
-
-@pytest.fixture
-def context(monkeypatch):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN))
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN)
-    try:
-        yield ctx
-    finally:
-        ctx.try_shutdown()
 
 
 def _pair(context):

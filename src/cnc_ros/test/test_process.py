@@ -320,3 +320,59 @@ def test_renice_reaches_every_thread():
         assert proc.renice(min(before[0] + 7, 19))
         assert _thread_nices(proc.pid) == [min(before[0] + 7, 19)] * 2
     assert not proc.renice(0)  # gone: never another process that took its pid
+
+
+_BURST_PROBE = """
+import sys, time
+import rclpy
+from std_msgs.msg import Int32
+from cnc_ros.contract import BACKGROUND_READER_DEPTH, MAX_LOOKAHEAD_TICKS, reader_qos, topic
+from cnc_ros.polled_spin import take_queued
+from cnc_ros.process import init_node_process
+init_node_process([])
+node = rclpy.create_node("burst_probe")
+publisher = node.create_publisher(Int32, "/cnc/reference", topic("/cnc/reference").qos)
+got = []
+qos = reader_qos("/cnc/reference", BACKGROUND_READER_DEPTH)
+reader = node.create_subscription(Int32, "/cnc/reference", lambda m: got.append(m.data), qos)
+deadline = time.monotonic() + 20.0
+while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+    time.sleep(0.01)
+for k in range(MAX_LOOKAHEAD_TICKS):  # the interpolator's first burst, before anyone takes
+    publisher.publish(Int32(data=k))
+for _ in range(25):
+    take_queued(reader)
+    time.sleep(0.02)
+print(len(got), got == list(range(len(got))))
+"""
+
+
+def _burst(profile: Path | None) -> str:
+    env = {k: v for k, v in os.environ.items() if k != "FASTRTPS_DEFAULT_PROFILES_FILE"}
+    if profile is not None:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    env["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
+    done = subprocess.run(
+        [sys.executable, "-c", _BURST_PROBE], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_a_reader_keeps_an_untaken_burst_of_the_whole_lookahead(tmp_path):
+    """FastDDS keeps at most 5000 samples in a history whatever depth the QoS asks for, unless the
+    profile raises its resource limit; the composed graph lost ticks 5000 on of the interpolator's first
+    burst of 10 000 references, taken only after the burst (cnc_ros/fastdds_profile.xml)."""
+    from cnc_ros.contract import MAX_LOOKAHEAD_TICKS
+    from cnc_ros.process import DDS_PROFILE
+
+    assert _burst(None) == f"{MAX_LOOKAHEAD_TICKS} True"  # the shipped profile
+    # The same profile without its resource limits: FastDDS's default cuts the burst short.
+    text = DDS_PROFILE.read_text()
+    limits = text[text.index("      <topic>\n        <resourceLimitsQos>") :]
+    limits = limits[: limits.index("</topic>\n") + len("</topic>\n")]
+    without = tmp_path / "without_limits.xml"
+    without.write_text(text.replace(limits, ""))
+    assert "resourceLimitsQos" not in without.read_text()
+    count, in_order = _burst(without).split()
+    assert int(count) < MAX_LOOKAHEAD_TICKS and in_order == "True"

@@ -50,7 +50,7 @@ from cnc_ros.process import init_node_process, node_main
 from cnc_ros.wire import JointStateEncoder, encode_vector3_stamped
 from contour_monitor.monitor_core import MonitorCore, TickErrors, load_toolpath
 
-__all__ = ["MonitorNode", "main"]
+__all__ = ["MonitorNode", "report_cost", "main"]
 
 #: How often the monitor wakes to process what arrived (s).
 POLL_PERIOD_S = 0.01
@@ -192,7 +192,7 @@ class MonitorNode(Node):
         return 1e6 * self.callback_seconds / processed if processed else math.nan
 
 
-def _say_cost(node: MonitorNode) -> None:
+def report_cost(node: MonitorNode) -> None:
     """What processing cost the monitor per tick, on stderr, once it processed any."""
     if node.core.processed:
         print(
@@ -207,7 +207,7 @@ def main(args: list[str] | None = None) -> int:
     """``monitor --ros-args ...``: spin the node, polled, until shut down."""
     init_node_process(args)
     return run_polled_node(
-        "monitor", MonitorNode, POLL_PERIOD_S, (ParameterError, OSError, ValueError), teardown=_say_cost
+        "monitor", MonitorNode, POLL_PERIOD_S, (ParameterError, OSError, ValueError), teardown=report_cost
     )
 
 

@@ -211,7 +211,7 @@ class RecorderNode(Node):
         return {t: ch.received for t, ch in self.channels.items() if ch is not None}
 
 
-def _finish(node: RecorderNode) -> None:
+def finish_recording(node: RecorderNode) -> None:
     """After the loop: take what is still queued, close the file, and say what it holds."""
     drained = node.drain()
     node.close()
@@ -241,7 +241,7 @@ def main(args: list[str] | None = None) -> int:
         POLL_PERIOD_S,
         refusals,
         stop=lambda: bool(stop),
-        finish=_finish,
+        finish=finish_recording,
         teardown=RecorderNode.close,
     )
 

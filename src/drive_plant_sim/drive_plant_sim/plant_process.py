@@ -44,10 +44,17 @@ def _wait_for_the_recorder(node: PlantNode, loop: LockstepWaitSet) -> None:
             node.publish_diagnostic(DiagnosticStatus.WARN, reason, {"tick": str(tick)}, "plant/recorder")
 
 
-def run_lockstep(node: PlantNode) -> int:
-    """The fast loop (lockstep mode): returns the exit code."""
+def run_lockstep(node: PlantNode, loop: LockstepWaitSet | None = None) -> int:
+    """The fast loop (lockstep mode): returns the exit code.
+
+    ``loop`` is the wait set to dispatch with: one over the plant's own inputs when None, or the
+    composed process's (:class:`cnc_ros.composition.ComposedWaitSet`), whose dispatches run the other
+    nodes' callbacks too.
+    """
     book = node.book
-    with LockstepWaitSet(node, [*node.command_subs, node.progress_sub]) as loop:
+    if loop is None:
+        loop = LockstepWaitSet(node, [*node.command_subs, node.progress_sub])
+    with loop:
         loop.spin_until(lambda: node.ready_to_start() or node.fault is not None, None, poll_s=0.02)
         if node.fault:
             return EXIT_FAULT
