@@ -7,7 +7,12 @@ the run touches every length alike). From each run: the wall time of the whole c
 resident memory (``ru_maxrss`` of the child). Prints and writes the medians, and their ratios to the
 1-minute program's, to ``results/long_programs.json``.
 
-    .venv/bin/python bench/long_programs.py [--minutes 1 2 5 10] [--repeats 3]
+``--graph`` runs ``cnc run --record FILE --json`` instead (``--compose`` with ``--graph``: composed), and
+takes from each run's report the peak resident memory of every node (``peak_rss_mb``: the recorder's
+shows whether the bag is streamed to disk), the ticks' wall time and the whole command's; it writes
+``results/long_programs_graph.json`` (``long_programs_composed.json``).
+
+    .venv/bin/python bench/long_programs.py [--minutes 1 2 5 10] [--repeats 3] [--graph [--compose]]
 """
 
 from __future__ import annotations
@@ -63,16 +68,7 @@ _MEASURE = (
 
 def one_run(path: Path) -> dict:
     """``cnc sim --path PATH --json``: wall time (s), peak resident memory (MB), simulated time (s)."""
-    measured = subprocess.run(
-        [sys.executable, "-c", _MEASURE, str(CNC), "sim", "--path", str(path), "--json"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    run = json.loads(measured.stdout)
-    if run["code"] != 0:
-        raise SystemExit(f"cnc sim {path} exited {run['code']}: {run['stderr'].strip()}")
-    summary = json.loads(run["stdout"])
+    run, summary = _measured([str(CNC), "sim", "--path", str(path), "--json"])
     return {
         "wall_s": run["wall_s"],
         "peak_rss_mb": run["peak_kb"] / 1024.0,
@@ -80,20 +76,59 @@ def one_run(path: Path) -> dict:
     }
 
 
+def one_graph_run(path: Path, compose: bool) -> dict:
+    """``cnc run --path PATH --record FILE --json``: the command's wall time (s), the ticks' (``wall_s``),
+    each node's peak resident memory (MB), simulated time (s). The recording is deleted afterwards."""
+    record = path.with_suffix(".mcap")
+    command = [str(CNC), "run", "--path", str(path), "--record", str(record), "--json", "--no-progress"]
+    run, summary = _measured(command + ["--compose"] * compose)
+    bag_mb = record.stat().st_size / 2**20
+    record.unlink()
+    return {
+        "wall_s": run["wall_s"],
+        "ticks_wall_s": summary["wall_s"],
+        "peak_rss_mb": summary["peak_rss_mb"],
+        "recording_mb": bag_mb,
+        "sim_s": summary["sim_s"],
+    }
+
+
+def _measured(command: list[str]) -> tuple[dict, dict]:
+    measured = subprocess.run(
+        [sys.executable, "-c", _MEASURE, *command], capture_output=True, text=True, check=True
+    )
+    run = json.loads(measured.stdout)
+    if run["code"] != 0:
+        raise SystemExit(f"{' '.join(command)} exited {run['code']}: {run['stderr'].strip()}")
+    return run, json.loads(run["stdout"])
+
+
+def _alternated_runs(minutes: list[float], repeats: int, run) -> dict[float, list[dict]]:
+    """``run(path)`` of each length's pocket program, the lengths in turn, ``repeats`` times."""
+    runs: dict[float, list[dict]] = {m: [] for m in minutes}
+    with tempfile.TemporaryDirectory() as tmp:
+        files = {m: Path(tmp) / f"pocket_{m:g}min.ngc" for m in minutes}
+        for m, path in files.items():
+            path.write_text(pocket_program(m))
+        for _ in range(repeats):
+            for m in minutes:
+                runs[m].append(run(files[m]))
+                print(f"{m:g} min: {json.dumps(runs[m][-1])}", file=sys.stderr, flush=True)
+    return runs
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--minutes", type=float, nargs="+", default=[1.0, 2.0, 5.0, 10.0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--output", type=Path, default=REPO / "bench" / "results" / "long_programs.json")
+    parser.add_argument("--graph", action="store_true", help="cnc run --record, not cnc sim")
+    parser.add_argument("--compose", action="store_true", help="with --graph: cnc run --compose")
+    parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
-    runs: dict[float, list[dict]] = {m: [] for m in args.minutes}
-    with tempfile.TemporaryDirectory() as tmp:
-        files = {m: Path(tmp) / f"pocket_{m:g}min.ngc" for m in args.minutes}
-        for m, path in files.items():
-            path.write_text(pocket_program(m))
-        for _ in range(args.repeats):
-            for m in args.minutes:
-                runs[m].append(one_run(files[m]))
+    if args.graph:
+        return graph_main(args)
+    output = args.output or REPO / "bench" / "results" / "long_programs.json"
+    runs = _alternated_runs(args.minutes, args.repeats, one_run)
     rows = {
         f"{m:g}": {
             "sim_s": runs[m][0]["sim_s"],
@@ -114,7 +149,41 @@ def main() -> int:
         "load_average": os.getloadavg(),
         "programs": rows,
     }
-    args.output.write_text(json.dumps(report, indent=1))
+    output.write_text(json.dumps(report, indent=1))
+    print(json.dumps(report))
+    return 0
+
+
+def graph_main(args: argparse.Namespace) -> int:
+    """``--graph``: each length through ``cnc run --record``, medians per node and their ratios."""
+    runs = _alternated_runs(args.minutes, args.repeats, lambda path: one_graph_run(path, args.compose))
+    median = statistics.median
+    rows = {}
+    for m in args.minutes:
+        nodes = runs[m][0]["peak_rss_mb"]
+        rows[f"{m:g}"] = {
+            "sim_s": runs[m][0]["sim_s"],
+            "wall_s_median": median(r["wall_s"] for r in runs[m]),
+            "ticks_wall_s_median": median(r["ticks_wall_s"] for r in runs[m]),
+            "recording_mb_median": median(r["recording_mb"] for r in runs[m]),
+            "peak_rss_mb_median": {n: median(r["peak_rss_mb"][n] for r in runs[m]) for n in nodes},
+        }
+    first = rows[f"{args.minutes[0]:g}"]
+    for row in rows.values():
+        row["wall_ratio"] = row["wall_s_median"] / first["wall_s_median"]
+        row["memory_ratio"] = {
+            n: mb / first["peak_rss_mb_median"][n] for n, mb in row["peak_rss_mb_median"].items()
+        }
+    name = "long_programs_composed.json" if args.compose else "long_programs_graph.json"
+    report = {
+        "benchmark": "long_programs",
+        "command": "cnc run --path POCKET.ngc --record FILE --json" + " --compose" * args.compose,
+        "feed_mm_min": FEED_MM_MIN,
+        "repeats": args.repeats,
+        "load_average": os.getloadavg(),
+        "programs": rows,
+    }
+    (args.output or REPO / "bench" / "results" / name).write_text(json.dumps(report, indent=1))
     print(json.dumps(report))
     return 0
 

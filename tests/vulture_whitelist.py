@@ -41,3 +41,7 @@ _.on_deactivate
 _.on_error
 _.on_cleanup
 _.on_shutdown
+
+# mcap's Writer's list of chunk indexes (name-mangled), replaced by contour_monitor.mcap_writer's packed
+# one: read by mcap's Writer.finish.
+_._Writer__chunk_indices

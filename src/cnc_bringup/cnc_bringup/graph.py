@@ -40,7 +40,7 @@ from cnc_ros.process import TEARDOWN_DEADLINE_S, TEARDOWN_SIGNAL
 
 from .engine import prepare_run
 from .node_parameters import RunOptions, servo_namespace, write_parameter_file
-from .preflight import domain_id
+from .preflight import AUTO_COMPILED_MIN_TICKS, domain_id
 
 #: Node executables: (package, executable).
 EXECUTABLES = {
@@ -189,6 +189,7 @@ class GraphRunner:
         self._recording: Path | None = None  #: the file the recorder writes (``record`` or the run's own)
         self._moments: dict[str, float] = {}
         self.cpu_us_per_tick: dict[str, float] = {}
+        self.peak_rss_mb: dict[str, float] = {}
 
     def _start(self, name: str, kind: str, args: list[str], workdir: Path) -> None:
         package, exe = EXECUTABLES[kind]
@@ -573,6 +574,8 @@ class GraphRunner:
         cpu_at_end = {p.name: _cpu_seconds(p.pid) for p in self.processes}
         start_cpu = cpu_at_start or dict.fromkeys(cpu_at_end, 0.0)
         self.cpu_us_per_tick = {n: 1e6 * (cpu_at_end[n] - start_cpu[n]) / end_tick for n in cpu_at_end}
+        # Once the recorder holds everything, before any node stops: each process's peak so far.
+        self.peak_rss_mb = {p.name: _peak_rss_mb(p.pid) for p in self.processes}
         return wall_s
 
     def _drain(self, watcher: _ProgressWatcher, expected: dict[str, int], deadline: float) -> None:
@@ -607,7 +610,10 @@ class GraphRunner:
         # The fault is read back from the recording, where a servo's trip is recorded.
         fault = first_trip(rec.diagnostics, self.plan.axes)
         time_s = np.arange(n) * self.config.sample_period_s
-        result = self.setup.evaluate(time_s, *signals.values(), fault=fault)
+        # A long program's errors and windows through the compiled kernels (the same bits; README
+        # "Speed"): in Python they took longer than the ticks themselves.
+        compiled = n >= AUTO_COMPILED_MIN_TICKS
+        result = self.setup.evaluate(time_s, *signals.values(), fault=fault, compiled=compiled)
         summary = result.summary()
         summary.update(
             {
@@ -620,6 +626,7 @@ class GraphRunner:
                 "message_counts": rec.message_counts,
                 "domain_id": self.domain_id,
                 "cpu_us_per_tick": self.cpu_us_per_tick,
+                "peak_rss_mb": self.peak_rss_mb,
             }
         )
         if self.clock_mode == "wall":
@@ -671,6 +678,18 @@ def _cpu_seconds(pid: int) -> float:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return float("nan")
+
+
+def _peak_rss_mb(pid: int) -> float:
+    """Peak resident memory of a running process so far (MB: its ``VmHWM``), from /proc; NaN when
+    unavailable."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except (OSError, IndexError, ValueError):
+        pass
+    return float("nan")
 
 
 class _StallCheck:

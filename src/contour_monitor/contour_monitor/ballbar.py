@@ -106,23 +106,36 @@ def circle_of_toolpath(toolpath: Toolpath) -> BallbarCircle | None:
     return BallbarCircle((float(first.center[0]), float(first.center[1])), float(first.radius), first.ccw)
 
 
+def _least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x minimising |a x - b|, through the normal equations.
+
+    Every system solved here has a few well-conditioned columns (harmonics over a whole turn, the
+    circle's Jacobian, Kåsa's basis about the points' mean), for which this is as accurate as LAPACK's
+    SVD solver and a tenth of its cost: ``np.linalg.lstsq`` took 0.3 ms a call, a twentieth of a
+    compiled circle run each.
+    """
+    return np.linalg.solve(a.T @ a, a.T @ b)
+
+
 def least_squares_circle(points_mm: np.ndarray, iterations: int = 20) -> tuple[np.ndarray, float]:
     """The least-squares circle of points (n × 2, mm): the centre and radius minimising the sum of the
     squared radial deviations. Kåsa's algebraic fit starts Gauss-Newton on the geometric distances."""
     p = np.asarray(points_mm, dtype=float)
-    x, y = p[:, 0], p[:, 1]
-    # Kåsa: x² + y² = 2 cx x + 2 cy y + k is linear in (cx, cy, k).
-    basis = np.column_stack([2.0 * x, 2.0 * y, np.ones_like(x)])
-    (cx, cy, k), *_ = np.linalg.lstsq(basis, x * x + y * y, rcond=None)
-    center = np.array([cx, cy])
-    radius = math.sqrt(k + cx * cx + cy * cy)
+    # Kåsa about the mean (so that its columns stay well conditioned far from the origin):
+    # u² + v² = 2 cu u + 2 cv v + k is linear in (cu, cv, k).
+    mean = p.mean(axis=0)
+    u, v = p[:, 0] - mean[0], p[:, 1] - mean[1]
+    basis = np.column_stack([2.0 * u, 2.0 * v, np.ones_like(u)])
+    cu, cv, k = _least_squares(basis, u * u + v * v)
+    center = mean + np.array([cu, cv])
+    radius = math.sqrt(k + cu * cu + cv * cv)
     for _ in range(iterations):
         d = p - center
         dist = np.hypot(d[:, 0], d[:, 1])
         residual = dist - radius
         # d residual / d (cx, cy, R) = (-dx/dist, -dy/dist, -1)
         jac = np.column_stack([-d[:, 0] / dist, -d[:, 1] / dist, -np.ones_like(dist)])
-        step, *_ = np.linalg.lstsq(jac, -residual, rcond=None)
+        step = _least_squares(jac, -residual)
         center = center + step[:2]
         radius += step[2]
         if np.max(np.abs(step)) < 1e-13 * max(1.0, radius):
@@ -228,8 +241,7 @@ def _fit_harmonics(trace: BallbarTrace, spike_window_deg: float) -> np.ndarray:
         outside &= ~((past > -math.radians(SPIKE_LEAD_DEG)) & (past < math.radians(spike_window_deg)))
     if outside.sum() < 10:
         outside[:] = True
-    coefficients, *_ = np.linalg.lstsq(trace.harmonic_basis[outside], trace.deviation_mm[outside], rcond=None)
-    return coefficients
+    return _least_squares(trace.harmonic_basis[outside], trace.deviation_mm[outside])
 
 
 def _servo_mismatch_ms(b2_mm: float, radius_mm: float, omega_rad_s: float) -> float:

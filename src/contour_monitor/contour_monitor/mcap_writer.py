@@ -41,7 +41,8 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Mapping, Sequence
+from array import array
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -50,6 +51,7 @@ from typing import Any
 
 import yaml
 from mcap.reader import make_reader
+from mcap.records import ChunkIndex
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
@@ -283,6 +285,53 @@ class _Topic:
     announced: bool = False  #: its schema and channel records are in the file
 
 
+class _ChunkIndexes:
+    """The chunk indexes an MCAP writer keeps for its summary, as packed integers.
+
+    mcap's writer keeps one ``ChunkIndex`` object per chunk, each with a dict of its channels' message
+    index offsets, until the file is closed: about 1.4 KB a chunk, 6.5 MB per minute of a live
+    recording's chunks of at most 25 ticks (``LIVE_CHUNK_MESSAGES``), so the recorder's memory grew
+    with the length of the run. Here a chunk takes 8 integers plus 2 per channel (about 0.2 KB), and
+    the same ``ChunkIndex`` records come back, in order, when the summary is written. Only ``append``
+    and iteration are used by the writer (mcap 1.6's ``Writer.finish``).
+    """
+
+    _FIELDS = (
+        "message_start_time",
+        "message_end_time",
+        "chunk_start_offset",
+        "chunk_length",
+        "message_index_length",
+        "compressed_size",
+        "uncompressed_size",
+    )
+
+    def __init__(self) -> None:
+        self._numbers = array("Q")  #: per chunk: the _FIELDS, the channel count, then (id, offset) pairs
+        self._compressions: list[str] = []
+
+    def append(self, index: ChunkIndex) -> None:
+        self._numbers.extend(getattr(index, name) for name in self._FIELDS)
+        self._numbers.append(len(index.message_index_offsets))
+        for channel_id, offset in index.message_index_offsets.items():
+            self._numbers.extend((channel_id, offset))
+        self._compressions.append(index.compression)
+
+    def __len__(self) -> int:
+        return len(self._compressions)
+
+    def __iter__(self) -> Iterator[ChunkIndex]:
+        numbers, at = self._numbers, 0
+        fixed = len(self._FIELDS)
+        for compression in self._compressions:
+            values = dict(zip(self._FIELDS, numbers[at : at + fixed], strict=True))
+            count = numbers[at + fixed]
+            pairs = numbers[at + fixed + 1 : at + fixed + 1 + 2 * count]
+            at += fixed + 1 + 2 * count
+            offsets = dict(zip(pairs[0::2], pairs[1::2], strict=True))
+            yield ChunkIndex(compression=compression, message_index_offsets=offsets, **values)
+
+
 class Ros2McapWriter:
     """Writer of one rosbag2-compatible MCAP file. Use as a context manager.
 
@@ -342,6 +391,7 @@ class Ros2McapWriter:
                 chunk_size=_MAX_U64,  # chunks are closed here (write), by bytes and messages
                 compression=self._compression,
             )
+            self._writer._Writer__chunk_indices = _ChunkIndexes()  # flat memory for a long recording
             self._writer.start(profile="ros2", library=_library_string())
             # rosbag2 writes the metadata once when it opens the file and again when it closes it.
             self._write_metadata_record()

@@ -252,6 +252,34 @@ def test_least_squares_circle_of_noisy_points():
     assert np.all(np.abs(fit_center - center) < 2e-4) and abs(fit_radius - radius) < 2e-4
 
 
+def test_least_squares_circle_equals_scipys_geometric_fit_far_from_the_origin():
+    """A short noisy arc of a small circle far from the origin (Kåsa's basis is then ill-conditioned
+    unless the points are centred first), against scipy's own solver of the geometric problem."""
+    from scipy.optimize import least_squares
+
+    rng = np.random.default_rng(11)
+    angle = rng.uniform(0.2, 1.4, 400)
+    center, radius = np.array([850.0, -420.0]), 4.0
+    points = center + (radius + rng.normal(0.0, 2e-3, 400))[:, None] * np.column_stack(
+        [np.cos(angle), np.sin(angle)]
+    )
+    fit_center, fit_radius = least_squares_circle(points)
+    # First-order optimality, which no solver's tolerance blurs: the gradient of the sum of squares.
+    d = points - fit_center
+    dist = np.hypot(d[:, 0], d[:, 1])
+    jacobian = np.column_stack([-d[:, 0] / dist, -d[:, 1] / dist, -np.ones_like(dist)])
+    assert np.max(np.abs(jacobian.T @ (dist - fit_radius))) < 1e-10
+    reference = least_squares(
+        lambda q: np.hypot(points[:, 0] - q[0], points[:, 1] - q[1]) - q[2],
+        [*points.mean(axis=0), 1.0],
+        xtol=1e-15,
+        ftol=1e-15,
+        gtol=1e-15,
+    ).x
+    # scipy stops with a gradient of about 1e-9 on this problem: agreement to its convergence.
+    assert np.max(np.abs(fit_center - reference[:2])) < 1e-7 and abs(fit_radius - reference[2]) < 1e-7
+
+
 def test_which_toolpaths_are_circles():
     assert circle_of_toolpath(paper_circle()) == BallbarCircle((0.0, 0.0), 35.0, True)
     assert circle_of_toolpath(paper_diamond()) is None

@@ -418,3 +418,59 @@ def test_offered_qos_is_written_as_the_middleware_applies_it():
     assert (second["history"], second["depth"], second["reliability"]) == ("unknown", 0, "best_effort")
     assert second["lifespan"] == {"sec": 2, "nsec": 5} and second["deadline"] == infinite
     assert offered_qos_yaml([]) == ""
+
+
+def _live_recording(path: Path, ticks: int, plain_chunk_indexes: bool = False) -> None:
+    """A live recording's chunking (LIVE_CHUNK_SIZE, LIVE_CHUNK_MESSAGES) over ``ticks`` ticks of the
+    JointState topics; ``plain_chunk_indexes``: mcap's own list of ChunkIndex objects instead."""
+    from cnc_ros.wire import JointStateEncoder
+    from contour_monitor.mcap_writer import LIVE_CHUNK_MESSAGES, LIVE_CHUNK_SIZE
+
+    # cnc_ros.wire's bytes, not rclpy's: rclpy leaves the CDR padding uninitialised
+    payload = JointStateEncoder(["x", "y"], 2, 2, 0).encode(5, 0, (0.1, 0.2), (0.3, 0.4), ())
+    with Ros2McapWriter(path, chunk_size=LIVE_CHUNK_SIZE, chunk_messages=LIVE_CHUNK_MESSAGES) as writer:
+        if plain_chunk_indexes:
+            writer._writer._Writer__chunk_indices = []
+        for topic in JS_TOPICS:
+            writer.add_topic(topic, JS)
+        for k in range(ticks):
+            for topic in JS_TOPICS:
+                writer.write(topic, payload, T0_NS + k * TS_NS)
+
+
+def test_packed_chunk_indexes_write_the_summary_mcap_itself_writes(tmp_path):
+    """The chunk indexes kept packed (a long recording's memory stays flat) give the same file, byte for
+    byte, as mcap's own ChunkIndex objects, and a reader finds every message through them."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    packed, plain = tmp_path / "a" / "run.mcap", tmp_path / "b" / "run.mcap"  # the name is in the file
+    _live_recording(packed, 2000)
+    _live_recording(plain, 2000, plain_chunk_indexes=True)
+    assert packed.read_bytes() == plain.read_bytes()
+    with open(packed, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert len(summary.chunk_indexes) >= 2000 // 25  # a chunk holds at most 25 ticks of a topic
+        indexed = [set(index.message_index_offsets) for index in summary.chunk_indexes]
+        assert set().union(*indexed) == set(summary.channels) and len(indexed[-2]) == len(JS_TOPICS)
+        assert sum(1 for _ in reader.iter_messages()) == 2000 * len(JS_TOPICS)
+
+
+def test_a_live_recordings_memory_grows_a_third_as_fast_with_packed_chunk_indexes(tmp_path):
+    """What a recording holds in memory until it closes grows with its chunks: measured as the growth of
+    the peak (tracemalloc) from 2 000 to 6 000 ticks, per chunk, with mcap's objects and packed."""
+    import tracemalloc
+
+    def peak_bytes(ticks: int, plain: bool) -> int:
+        tracemalloc.start()
+        try:
+            _live_recording(tmp_path / f"{ticks}{plain}.mcap", ticks, plain_chunk_indexes=plain)
+            return tracemalloc.get_traced_memory()[1]  # the peak: just before the file closed
+        finally:
+            tracemalloc.stop()
+
+    chunks = 4000 // 25
+    grown = {plain: peak_bytes(6000, plain) - peak_bytes(2000, plain) for plain in (True, False)}
+    per_chunk = {plain: grown[plain] / chunks for plain in grown}
+    assert per_chunk[True] > 300  # mcap's ChunkIndex objects, with a dict each (4 channels here)
+    assert per_chunk[False] < per_chunk[True] / 3, per_chunk
