@@ -88,6 +88,7 @@ def one_graph_run(path: Path, compose: bool) -> dict:
         "wall_s": run["wall_s"],
         "ticks_wall_s": summary["wall_s"],
         "peak_rss_mb": summary["peak_rss_mb"],
+        "largest_process_peak_rss_mb": run["peak_kb"] / 1024.0,  # the runner's analysis, in practice
         "recording_mb": bag_mb,
         "sim_s": summary["sim_s"],
     }
@@ -166,6 +167,7 @@ def graph_main(args: argparse.Namespace) -> int:
             "wall_s_median": median(r["wall_s"] for r in runs[m]),
             "ticks_wall_s_median": median(r["ticks_wall_s"] for r in runs[m]),
             "recording_mb_median": median(r["recording_mb"] for r in runs[m]),
+            "largest_process_peak_rss_mb_median": median(r["largest_process_peak_rss_mb"] for r in runs[m]),
             "peak_rss_mb_median": {n: median(r["peak_rss_mb"][n] for r in runs[m]) for n in nodes},
         }
     first = rows[f"{args.minutes[0]:g}"]

@@ -6,9 +6,10 @@ medians: the whole command's wall time (launch to exit, as a user sees it), and 
 command by ``2 * wall_s + 3`` s. With ``--base REV`` it also runs REV from a temporary git worktree,
 alternating the two sides and swapping the order every round (``bench/startup.py``), so that a slow
 spell of this shared machine does not land on one side only. Each run has a ROS domain of its own
-(220 + round). Writes ``bench/results/run_end_to_end.json`` (cited in the README, "Node graph").
+(220 + round). ``--compose`` adds a third side, head's ``cnc run --compose`` (every node in one
+process). Writes ``bench/results/run_end_to_end.json`` (cited in the README, "Node graph").
 
-    .venv/bin/python bench/run_end_to_end.py [--repeats 7] [--base REV]
+    .venv/bin/python bench/run_end_to_end.py [--repeats 7] [--base REV] [--compose]
 """
 
 from __future__ import annotations
@@ -27,12 +28,13 @@ CNC = Path(sys.executable).parent / "cnc"
 FIELDS = ("startup_s", "wall_s", "shutdown_s")
 
 
-def run_once(root: Path, domain_id: int) -> dict:
-    """One `cnc run` of the circle with ``root``'s sources: its JSON's figures and the command's time."""
+def run_once(root: Path, domain_id: int, options: tuple[str, ...] = ()) -> dict:
+    """One `cnc run` of the circle with ``root``'s sources (and ``options``): its JSON's figures and the
+    command's time."""
     env = dict(sources_env(root), ROS_DOMAIN_ID=str(domain_id))
     t0 = time.perf_counter()
     done = subprocess.run(
-        [str(CNC), "run", "--no-progress", "--path", "circle", "--json"],
+        [str(CNC), "run", "--no-progress", "--path", "circle", "--json", *options],
         cwd=root,
         env=env,
         capture_output=True,
@@ -60,15 +62,21 @@ def summarize(rows: list[dict]) -> dict:
 
 
 def main() -> None:
-    args = side_by_side_parser(__doc__, "run_end_to_end.json").parse_args()
-    with sides_with_base(args.base) as sides:
+    parser = side_by_side_parser(__doc__, "run_end_to_end.json")
+    parser.add_argument("--compose", action="store_true", help="also head's cnc run --compose")
+    args = parser.parse_args()
+    with sides_with_base(args.base) as roots:
+        sides = {side: (root, ()) for side, root in roots.items()}
+        if args.compose:
+            sides["head --compose"] = (roots["head"], ("--compose",))
         rows: dict[str, list[dict]] = {side: [] for side in sides}
-        for root in sides.values():  # warm: the design cache, the OS's file cache, .pyc files
-            run_once(root, 220)
+        for root, options in sides.values():  # warm: the design cache, the OS's file cache, .pyc files
+            run_once(root, 220, options)
         order = list(sides)
         for round_ in range(args.repeats):
             for side in order if round_ % 2 == 0 else order[::-1]:
-                row = run_once(sides[side], 220 + round_ % 10)
+                root, options = sides[side]
+                row = run_once(root, 220 + round_ % 10, options)
                 rows[side].append(row)
                 print(side, json.dumps(row), file=sys.stderr, flush=True)
     result = {
