@@ -106,15 +106,27 @@ def circle_of_toolpath(toolpath: Toolpath) -> BallbarCircle | None:
     return BallbarCircle((float(first.center[0]), float(first.center[1])), float(first.radius), first.ccw)
 
 
-def _least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x minimising |a x - b|, through the normal equations.
+#: The largest condition number of the normal equations :func:`_least_squares` solves as they are
+#: (a relative error of at most about 1e-10 in the solution); beyond it, LAPACK's SVD solver.
+_NORMAL_EQUATIONS_MAX_CONDITION = 1e6
 
-    Every system solved here has a few well-conditioned columns (harmonics over a whole turn, the
-    circle's Jacobian, Kåsa's basis about the points' mean), for which this is as accurate as LAPACK's
-    SVD solver and a tenth of its cost: ``np.linalg.lstsq`` took 0.3 ms a call, a twentieth of a
-    compiled circle run each.
+
+def _least_squares(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x minimising |a x - b|: through the normal equations when they are well conditioned, else as
+    ``np.linalg.lstsq`` (the minimum-norm solution of a rank-deficient system).
+
+    The systems solved here have a few columns (harmonics over a whole turn, the circle's Jacobian,
+    Kåsa's basis about the points' mean), well conditioned on any real trace: there the normal
+    equations are as accurate as LAPACK's SVD solver at a tenth of its cost (``np.linalg.lstsq`` took
+    0.3 ms a call, a twentieth of a compiled circle run each). A degenerate trace (an axis that did not
+    move: a tripped run, a 1 mA amplifier) makes them singular, and goes to lstsq as before.
     """
-    return np.linalg.solve(a.T @ a, a.T @ b)
+    normal = a.T @ a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        condition = np.linalg.cond(normal)
+    if condition < _NORMAL_EQUATIONS_MAX_CONDITION:
+        return np.linalg.solve(normal, a.T @ b)
+    return np.linalg.lstsq(a, b, rcond=None)[0]
 
 
 def least_squares_circle(points_mm: np.ndarray, iterations: int = 20) -> tuple[np.ndarray, float]:

@@ -339,3 +339,20 @@ def test_hysteresis_is_none_when_the_two_arcs_share_no_angle():
         -trace.angular_velocity_rad_s,
     )
     assert bidirectional_report(right, left)["circular_hysteresis_um"] is None
+
+
+def test_the_least_squares_solver_is_lstsqs_on_well_and_ill_conditioned_systems():
+    """The normal equations where they are well conditioned; a rank-deficient system (a trace of an axis
+    that did not move) solved as np.linalg.lstsq does, not refused."""
+    from contour_monitor.ballbar import _least_squares
+
+    rng = np.random.default_rng(5)
+    angle = rng.uniform(0.0, 2 * math.pi, 300)
+    harmonics = np.column_stack([np.ones_like(angle), np.cos(angle), np.sin(angle), np.cos(2 * angle)])
+    b = rng.normal(size=300)
+    reference = np.linalg.lstsq(harmonics, b, rcond=None)[0]
+    np.testing.assert_allclose(_least_squares(harmonics, b), reference, rtol=0, atol=1e-13)
+    degenerate = np.column_stack([np.ones(300), np.ones(300), rng.normal(size=300)])  # rank 2
+    np.testing.assert_allclose(
+        _least_squares(degenerate, b), np.linalg.lstsq(degenerate, b, rcond=None)[0], rtol=0, atol=1e-13
+    )
