@@ -16,7 +16,6 @@ naming it). On any exit the recorder first takes what is queued and closes its f
 
 from __future__ import annotations
 
-import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -24,14 +23,13 @@ from typing import Any
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from axis_servo.servo_node import ServoNode
 from cnc_interpolator.interpolator_node import ProgramError, make_interpolator
 from cnc_ros.composition import ComposedWaitSet
 from cnc_ros.lockstep import LockstepShutdown
 from cnc_ros.parameters import ParameterError
-from cnc_ros.process import bound_the_teardown, init_node_process, node_main
+from cnc_ros.process import bound_the_teardown, init_node_process_with_stop_flag, node_main
 from contour_monitor.monitor_node import MonitorNode, report_cost
 from contour_monitor.recorder_node import RecorderNode, finish_recording
 from drive_plant_sim.plant_node import EXIT_FAULT, PlantNode
@@ -67,12 +65,8 @@ def _faults(plant: PlantNode | None, servos: Sequence[ServoNode]) -> list[str]:
 @node_main
 def main(args: Sequence[str] | None = None) -> int:
     """``composed_graph --ros-args ...``: exit code 0, 2 (a refusal, one line) or 3 (a fault, one line)."""
-    # The container's own handlers: rclpy's would shut the context down at the signal, before the
-    # recorder took what is still queued (as the recorder's own process does).
-    init_node_process(args, signal_handler_options=SignalHandlerOptions.NO)
-    signalled: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, _frame: signalled.append(signum))
+    # As the recorder's own process: after a signal, the recorder still takes what is queued.
+    signalled = init_node_process_with_stop_flag(args)
     recorder: RecorderNode | None = None
     monitor: MonitorNode | None = None
     plant: PlantNode | None = None

@@ -48,6 +48,7 @@ __all__ = [
     "end_node_process",
     "exit_at_once",
     "init_node_process",
+    "init_node_process_with_stop_flag",
     "node_main",
     "use_the_shipped_dds_profile",
 ]
@@ -107,6 +108,21 @@ def init_node_process(
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", DEFAULT_DISCOVERY_RANGE)
     use_the_shipped_dds_profile()
     rclpy.init(args=args, signal_handler_options=signal_handler_options)
+
+
+def init_node_process_with_stop_flag(args: Sequence[str] | None = None) -> list[int]:
+    """:func:`init_node_process` without rclpy's signal handlers: SIGINT and SIGTERM append their number
+    to the list returned, and the process stops when it sees it non-empty.
+
+    For a process that must still take what is queued after the signal (the recorder; every node
+    composed into one process): rclpy's handlers shut the context down at the signal, and nothing
+    could be taken any more.
+    """
+    init_node_process(args, signal_handler_options=SignalHandlerOptions.NO)
+    received: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: received.append(signum))
+    return received
 
 
 def use_the_shipped_dds_profile() -> None:

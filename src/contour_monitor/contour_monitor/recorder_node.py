@@ -30,7 +30,6 @@ for a bag directory), and prints its message counts. It names a contract topic w
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -38,7 +37,6 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from cnc_core.timebase import period_ns
@@ -47,7 +45,7 @@ from cnc_ros.contract import contract_topics, encode_recorder_progress, matching
 from cnc_ros.parameters import ParameterError, declare_node_parameters
 from cnc_ros.peers import report_missing_publishers
 from cnc_ros.polled_spin import run_polled_node, take_all
-from cnc_ros.process import init_node_process, node_main
+from cnc_ros.process import init_node_process_with_stop_flag, node_main
 from contour_monitor.log_order import LogOrder
 from contour_monitor.mcap_writer import LIVE_CHUNK_MESSAGES, LIVE_CHUNK_SIZE, Ros2McapWriter, offered_qos_yaml
 from contour_monitor.run_metadata import RUN_METADATA_NAME, run_metadata
@@ -230,10 +228,7 @@ def finish_recording(node: RecorderNode) -> None:
 @node_main
 def main(args: list[str] | None = None) -> int:
     """``recorder --ros-args -p output:=run.mcap``: record until SIGINT/SIGTERM, then close cleanly."""
-    init_node_process(args, signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, _frame: stop.append(signum))
+    stop = init_node_process_with_stop_flag(args)
     refusals = (ParameterError, ValueError, FileExistsError, FileNotFoundError)
     return run_polled_node(
         "recorder",
