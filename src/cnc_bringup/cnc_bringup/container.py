@@ -49,11 +49,15 @@ class _RefusedError(Exception):
     """A node of the container could not be built; the message names it."""
 
 
-def _build(name: str, make: Callable[..., Node], **kwargs: Any) -> Node:
+def _build(built: list[Node], name: str, make: Callable[..., Node], **kwargs: Any) -> Node:
+    """``make(**kwargs)``, appended to ``built`` (what the process destroys at its end); a refusal as
+    :class:`_RefusedError` naming the node."""
     try:
-        return make(**kwargs)
+        node = make(**kwargs)
     except _REFUSALS as exc:
         raise _RefusedError(f"{name}: {exc}") from None
+    built.append(node)
+    return node
 
 
 def _faults(plant: PlantNode | None, servos: Sequence[ServoNode]) -> list[str]:
@@ -70,25 +74,24 @@ def main(args: Sequence[str] | None = None) -> int:
     recorder: RecorderNode | None = None
     monitor: MonitorNode | None = None
     plant: PlantNode | None = None
-    nodes: list[Node] = []
+    built: list[Node] = []  #: every node built so far, whatever refused after it
     servos: list[ServoNode] = []
     code = 0
     try:
-        recorder = _build("recorder", RecorderNode)
-        nodes.append(recorder)
-        monitor = _build("monitor", MonitorNode)
-        nodes.append(monitor)
-        nodes.append(_build("interpolator", make_interpolator))
-        plant = _build("plant", PlantNode)
+        recorder = _build(built, "recorder", RecorderNode)
+        monitor = _build(built, "monitor", MonitorNode)
+        interpolator = _build(built, "interpolator", make_interpolator)
+        plant = _build(built, "plant", PlantNode)
         if plant.clock_mode != "lockstep":
             raise _RefusedError("plant: clock_mode wall: a composed graph runs in lockstep only")
         for axis in plant.axes:
             ros = ["--ros-args", "-r", f"__ns:={servo_namespace(axis)}"]
-            servos.append(_build(f"{servo_namespace(axis)}/servo", ServoNode, cli_args=ros))
-        nodes += [*servos, plant]  # the plant last, as its process is started last
+            servos.append(_build(built, f"{servo_namespace(axis)}/servo", ServoNode, cli_args=ros))
         if plant.autostart and (problem := start_lifecycle(plant)):
             raise _RefusedError(f"plant: {problem}")
         stop = lambda: bool(signalled) or any(s.fault for s in servos)  # noqa: E731
+        # The plant's inputs taken last in a dispatch, after the servos' commands of the same wake-up.
+        nodes = [recorder, monitor, interpolator, *servos, plant]
         code = run_lockstep(plant, ComposedWaitSet(nodes, stop))
     except (KeyboardInterrupt, ExternalShutdownException, LockstepShutdown):
         code = 0
@@ -104,7 +107,7 @@ def main(args: Sequence[str] | None = None) -> int:
         if monitor is not None:
             report_cost(monitor)
         bound_the_teardown()
-        for node in reversed(nodes):
+        for node in reversed(built):
             node.destroy_node()
         rclpy.try_shutdown()
     return code
