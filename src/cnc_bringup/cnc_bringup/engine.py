@@ -11,7 +11,6 @@ Nothing here imports rclpy.
 
 from __future__ import annotations
 
-import sys
 from array import array
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -34,7 +33,7 @@ from drive_plant_sim.build import drive_plant, initial_positions_mm
 from drive_plant_sim.saturation import saturation_ticks
 
 from .plan import path_axes, plan_program, program_machine
-from .preflight import AUTO_COMPILED_MIN_TICKS, CUTTING_NOT_COMPILED, KERNELS
+from .preflight import CUTTING_NOT_COMPILED, KERNELS, compiled_kernels_pay
 
 #: Ticks of the reference turned into Python floats at a time (bounded memory on a long program).
 _REFERENCE_CHUNK_TICKS = 4096
@@ -306,8 +305,7 @@ class Engine:
         if kernels not in KERNELS:
             raise ValueError(f"kernels must be one of {', '.join(KERNELS)}, got {kernels!r}")
         if kernels == "auto":
-            loaded = "cnc_bringup.compiled_engine" in sys.modules
-            pays = loaded or self.plan.ticks >= AUTO_COMPILED_MIN_TICKS
+            pays = compiled_kernels_pay(self.plan.ticks)
             kernels = "compiled" if pays and self.compiled_unsupported() is None else "python"
         if kernels == "compiled":
             from .compiled_engine import run_compiled

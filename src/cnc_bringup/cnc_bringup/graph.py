@@ -40,7 +40,7 @@ from cnc_ros.process import TEARDOWN_DEADLINE_S, TEARDOWN_SIGNAL
 
 from .engine import prepare_run
 from .node_parameters import RunOptions, servo_namespace, write_parameter_file
-from .preflight import AUTO_COMPILED_MIN_TICKS, domain_id
+from .preflight import compiled_kernels_pay, domain_id
 
 #: Node executables: (package, executable).
 EXECUTABLES = {
@@ -53,6 +53,9 @@ EXECUTABLES = {
 }
 #: The one process of a composed graph (``compose``): every node in it, on one thread.
 COMPOSED = "composed"
+#: The processes that write the recording, and those that hold the plant, by their names.
+RECORDING_PROCESSES = frozenset({"recorder", COMPOSED})
+PLANT_PROCESSES = frozenset({"plant", COMPOSED})
 #: Exit codes of a node that ended cleanly, on its own or on SIGINT.
 CLEAN_EXITS = (0, -signal.SIGINT, 130)
 
@@ -239,7 +242,7 @@ class GraphRunner:
         """
         self._background_nice(0)  # their teardown is the run's end now (a lower value may be refused)
         plant = [p for p in self.processes if p.name == "plant"]
-        recorder = [p for p in self.processes if p.name in ("recorder", COMPOSED)]
+        recorder = [p for p in self.processes if p.name in RECORDING_PROCESSES]
         nodes = [p for p in self.processes if p not in plant and p not in recorder]
         if not failing:
             stop_processes([[p] for p in plant + nodes + recorder], grace_s=self.GRACE_S)
@@ -248,7 +251,7 @@ class GraphRunner:
 
         def may_kill(proc: NodeProcess) -> bool:
             late = time.monotonic() - began >= self.FAILING_RECORDER_KILL_AFTER_S
-            return proc.name not in ("recorder", COMPOSED) or late or self._recording_closed()
+            return proc.name not in RECORDING_PROCESSES or late or self._recording_closed()
 
         killed = stop_processes_within(
             [plant, nodes + recorder],
@@ -258,8 +261,9 @@ class GraphRunner:
             grace_s=self.GRACE_S,
         )
         self.killed_in_teardown = [p.name for p in killed]
-        recorder_killed = any(p.name in ("recorder", COMPOSED) for p in killed)
-        self.recording_cut = recorder_killed and not self._recording_closed()
+        self.recording_cut = (
+            any(p.name in RECORDING_PROCESSES for p in killed) and not self._recording_closed()
+        )
 
     def _recording_closed(self) -> bool:
         """The ``--record`` file (or the run's own) ends with the MCAP magic: the recorder wrote its footer,
@@ -488,7 +492,7 @@ class GraphRunner:
                         f"{self.START_TIMEOUT_S:.0f} s"
                     )
                 if not reached:
-                    node = next(p for p in self.processes if p.name in ("plant", COMPOSED))
+                    node = next(p for p in self.processes if p.name in PLANT_PROCESSES)
                     raise GraphError(f"the plant refused its lifecycle transition {label}:\n{node.tail()}")
 
     def _check_exits(self) -> tuple[dict[str, str], list[str]]:
@@ -612,7 +616,7 @@ class GraphRunner:
         time_s = np.arange(n) * self.config.sample_period_s
         # A long program's errors and windows through the compiled kernels (the same bits; README
         # "Speed"): in Python they took longer than the ticks themselves.
-        compiled = n >= AUTO_COMPILED_MIN_TICKS
+        compiled = compiled_kernels_pay(n)
         result = self.setup.evaluate(time_s, *signals.values(), fault=fault, compiled=compiled)
         summary = result.summary()
         summary.update(

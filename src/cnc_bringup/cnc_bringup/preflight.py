@@ -93,6 +93,14 @@ KERNELS = ("python", "compiled", "auto")
 #: and the cache's load (0.8 s here) cost what the Python loop takes for about 25 000.
 AUTO_COMPILED_MIN_TICKS = 20_000
 
+
+def compiled_kernels_pay(ticks: int) -> bool:
+    """Whether ``"auto"`` takes the compiled kernels for ``ticks`` ticks of work: in a process that has
+    loaded them already, or from :data:`AUTO_COMPILED_MIN_TICKS` on (the engine's run, `cnc run`'s
+    metrics of its recording)."""
+    return "cnc_bringup.compiled_engine" in sys.modules or ticks >= AUTO_COMPILED_MIN_TICKS
+
+
 #: Why a run with the cutting-force model cannot be compiled (:meth:`Engine.compiled_unsupported`).
 CUTTING_NOT_COMPILED = "the cutting-force model (Section 5.2) is not compiled"
 
