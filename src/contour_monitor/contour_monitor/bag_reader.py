@@ -8,6 +8,12 @@ says whether it reached the footer; :attr:`BagContents.problem` says, in one lin
 file's summary statistics (the message count of each channel) are kept, so that a caller can check
 them against the messages it read.
 
+:func:`read_bag` keeps every message; given ``on_message`` it hands each one over as it is read and keeps
+none, so that a long recording is read in the memory of what the caller keeps of it. The records
+inside a chunk are split here (``struct`` over the decompressed bytes) rather than by the ``mcap``
+library's per-field stream, which costs about 10 µs a message: a chunk is still taken whole or not
+at all, as the library takes it.
+
 A path that is not a recording at all (missing, empty, not an MCAP, a directory holding no or several
 ``.mcap`` files) raises :class:`BagError` with one line naming it. A rosbag2 bag directory
 (``metadata.yaml`` beside one ``.mcap``) is read through its ``.mcap``.
@@ -20,11 +26,15 @@ from __future__ import annotations
 import os
 import struct
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from io import BytesIO
 from pathlib import Path
 
-from mcap.exceptions import McapError
-from mcap.records import Channel, Footer, Header, Message, Metadata, Schema, Statistics
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile, McapError, UnsupportedCompressionError
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Header, Message, MessageIndex, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader
 
 __all__ = ["BagContents", "BagError", "mcap_file_of", "read_bag"]
@@ -56,7 +66,8 @@ class BagContents:
     library: str  #: the header's writer library
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
-    messages: list[tuple[Channel, Message]] = field(default_factory=list)
+    messages: list[tuple[Channel, Message]] = field(default_factory=list)  #: empty given ``on_message``
+    counts: dict[str, int] = field(default_factory=dict)  #: messages read, per topic
     metadata: dict[str, list[dict[str, str]]] = field(default_factory=dict)  #: name -> records, in order
     summary_counts: dict[str, int] | None = None  #: per topic, from the summary's statistics
     complete: bool = False  #: the footer was reached
@@ -74,10 +85,7 @@ class BagContents:
 
     def message_counts(self) -> dict[str, int]:
         """Messages read, per topic."""
-        out: dict[str, int] = {}
-        for ch, _ in self.messages:
-            out[ch.topic] = out.get(ch.topic, 0) + 1
-        return out
+        return dict(self.counts)
 
     def last_metadata(self, name: str) -> dict[str, str] | None:
         """The last metadata record called ``name`` (rosbag2 writes one at open and one at close)."""
@@ -96,8 +104,16 @@ def _open_stream(path: Path):
     return stream
 
 
-def read_bag(path: str | os.PathLike[str]) -> BagContents:
+#: ``on_message(bag, channel, log_time_ns, sequence, payload)``: one message, as it is read (``bag``
+#: holds the schemas, channels and metadata read so far).
+OnMessage = Callable[["BagContents", Channel, int, int, bytes], None]
+
+
+def read_bag(path: str | os.PathLike[str], on_message: OnMessage | None = None) -> BagContents:
     """Read the recording at ``path`` (an ``.mcap`` file or a bag directory) as far as it is readable.
+
+    Without ``on_message`` every message is kept in :attr:`BagContents.messages`; with it, each is
+    handed to it in file order and none is kept.
 
     Raises
     ------
@@ -109,7 +125,7 @@ def read_bag(path: str | os.PathLike[str]) -> BagContents:
     if size == 0:
         raise BagError(f"{str(mcap)!r} is empty (0 bytes): not even an MCAP header was written")
     with _open_stream(mcap) as stream:
-        records = StreamReader(stream, record_size_limit=size).records
+        records = _StreamReader(stream, emit_chunks=True, record_size_limit=size).records
         try:
             first = next(records)
         except _UNREADABLE as exc:
@@ -117,25 +133,105 @@ def read_bag(path: str | os.PathLike[str]) -> BagContents:
         if not isinstance(first, Header):
             raise BagError(f"{str(mcap)!r} does not start with an MCAP header")
         bag = BagContents(mcap, first.profile, first.library, file_size=size)
-        _read_records(bag, records, stream)
+        _read_records(bag, records, stream, on_message)
     return bag
 
 
-def _read_records(bag: BagContents, records, stream) -> None:
+_SKIPPED_INDEX = MessageIndex(channel_id=0, records=[])
+
+
+class _StreamReader(StreamReader):
+    """The ``mcap`` library's record stream, without parsing the indexes: a file is read from the
+    start, so they are not needed, and parsing a chunk's message indexes cost as much as its messages."""
+
+    def _read_record(self, opcode: int, length: int):
+        if opcode in (Opcode.MESSAGE_INDEX, Opcode.CHUNK_INDEX):
+            self._stream.read(length)
+            return _SKIPPED_INDEX  # yielded, so that the bytes read count it
+        return super()._read_record(opcode, length)
+
+
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
+
+
+def _chunk_bytes(chunk: Chunk) -> bytes:
+    """The records of a chunk, decompressed (the compressions the ``mcap`` library reads)."""
+    if chunk.compression == "zstd":
+        import zstandard
+
+        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(chunk.data)
+    if chunk.compression:
+        raise UnsupportedCompressionError(chunk.compression)
+    return chunk.data
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """The schemas, channels and messages of a chunk, in order: a :class:`Schema` or :class:`Channel`
+    record, or a message as ``(channel id, sequence, log time, publish time, payload)``. Raises
+    ``ValueError`` for a record that runs past the chunk's end, so that the chunk is taken whole or
+    not at all."""
+    data = _chunk_bytes(chunk)
+    out: list = []
+    pos, end = 0, len(data)
+    message, schema, channel = Opcode.MESSAGE, Opcode.SCHEMA, Opcode.CHANNEL
+    while pos < end:
+        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        body, pos = pos + 9, pos + 9 + length
+        if pos > end:
+            raise ValueError(f"a record of {length} bytes runs past the end of its chunk")
+        if opcode == message:
+            if length < _MESSAGE_HEAD.size:
+                raise ValueError(f"a message record of {length} bytes")
+            out.append((*_MESSAGE_HEAD.unpack_from(data, body), data[body + _MESSAGE_HEAD.size : pos]))
+        elif opcode == schema:
+            out.append(Schema.read(ReadDataStream(BytesIO(data[body:pos]))))
+        elif opcode == channel:
+            out.append(Channel.read(ReadDataStream(BytesIO(data[body:pos]))))
+    return out
+
+
+def _read_records(bag: BagContents, records, stream, on_message: OnMessage | None) -> None:
     """Read the records after the header into ``bag`` until the footer or the first unreadable one."""
     counts_by_channel: dict[int, int] | None = None
+    counts = bag.counts
+    read = 0
+
+    def take(channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes) -> bool:
+        nonlocal read
+        channel = bag.channels.get(channel_id)
+        if channel is None:
+            bag.problem = f"a message of channel {channel_id}, which no channel record defines"
+            return False
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        read += 1
+        if on_message is None:
+            # Message's fields in their declared order: channel_id, log_time, data, publish_time, sequence
+            bag.messages.append((channel, Message(channel_id, log_time, data, publish_time, sequence)))
+        else:
+            on_message(bag, channel, log_time, sequence, data)
+        return True
+
     try:
         for record in records:
-            if isinstance(record, Message):
-                channel = bag.channels.get(record.channel_id)
-                if channel is None:
-                    bag.problem = f"a message of channel {record.channel_id}, which no channel record defines"
+            if isinstance(record, Chunk):
+                for inner in _chunk_records(record):
+                    if isinstance(inner, tuple):
+                        if not take(*inner):
+                            return
+                    else:
+                        _define(bag, inner)
+            elif isinstance(record, Message):
+                if not take(
+                    record.channel_id, record.sequence, record.log_time, record.publish_time, record.data
+                ):
                     return
-                bag.messages.append((channel, record))
-            elif isinstance(record, Schema):
-                bag.schemas[record.id] = record
-            elif isinstance(record, Channel):
-                bag.channels[record.id] = record
+            elif isinstance(record, Schema | Channel):
+                _define(bag, record)
             elif isinstance(record, Metadata):
                 bag.metadata.setdefault(record.name, []).append(dict(record.metadata))
             elif isinstance(record, Statistics):
@@ -144,12 +240,26 @@ def _read_records(bag: BagContents, records, stream) -> None:
                 bag.complete = True
             bag.bytes_read = stream.tell()
     except _UNREADABLE as exc:
-        reason = str(exc) or type(exc).__name__
+        reason = (
+            "the file ends inside a record" if isinstance(exc, EndOfFile) else str(exc) or type(exc).__name__
+        )
         bag.problem = (
-            f"cut short: no footer or summary; read sequentially, {len(bag.messages)} messages up to byte "
+            f"cut short: no footer or summary; read sequentially, {read} messages up to byte "
             f"{bag.bytes_read} of {bag.file_size}, the rest unreadable ({reason})"
         )
         return
+    _finish(bag, counts_by_channel)
+
+
+def _define(bag: BagContents, record: Schema | Channel) -> None:
+    if isinstance(record, Schema):
+        bag.schemas[record.id] = record
+    else:
+        bag.channels[record.id] = record
+
+
+def _finish(bag: BagContents, counts_by_channel: dict[int, int] | None) -> None:
+    """After the last record read: why the file is incomplete, or the summary's counts by topic."""
     if not bag.complete:
         bag.problem = f"cut short: the file ends after {bag.bytes_read} bytes without a footer"
     elif counts_by_channel is not None:
