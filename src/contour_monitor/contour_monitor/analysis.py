@@ -13,7 +13,6 @@ Nothing here imports rclpy.
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections import Counter
 from dataclasses import dataclass, field
@@ -26,6 +25,7 @@ from cnc_core.timebase import MAX_TICK_JUMP, period_ns, stamp_to_tick
 from cnc_interpolator.toolpath import Toolpath
 from contour_monitor.bag_reader import BagContents, mcap_file_of, read_bag
 from contour_monitor.contour3d import contour_estimator
+from contour_monitor.recorded_columns import Columns, JointColumns, ObjectColumn, column_for
 from contour_monitor.run_metadata import RUN_METADATA_NAME, parse_run_metadata
 from contour_monitor.tracking import TrackingErrorEstimator
 from contour_monitor.windows import REST_WINDOW_TICKS, MetricWindows, WindowedMetrics
@@ -107,12 +107,6 @@ def _tick(stamp, period: int) -> int:
     return stamp_to_tick(stamp.sec, stamp.nanosec, period)
 
 
-def _put(target: np.ndarray, k: int, values) -> None:
-    if 0 <= k < len(target):
-        n = min(len(values), target.shape[1])
-        target[k, :n] = [float(v) for v in values[:n]]
-
-
 def _expected_type(topic: str) -> str | None:
     if topic in EXPECTED_TYPES:
         return EXPECTED_TYPES[topic]
@@ -120,84 +114,60 @@ def _expected_type(topic: str) -> str | None:
     return _AXIS_TOPIC_TYPES.get(tail) if head.startswith("axis_") else None
 
 
-def _decoded_by_topic(bag: BagContents, problems: list[str]) -> dict[str, list]:
-    """Every message of a topic this analysis reads, decoded, in log-time order (file order on ties)."""
-    types = bag.topic_types()
-    wanted = {}
-    for t, type_name in types.items():
-        expected = _expected_type(t)
-        if expected is None:
-            continue
-        if type_name != expected:
-            problems.append(f"{t} is recorded as {type_name or 'untyped'}, not {expected}: left out")
-            continue
-        wanted[t] = True
+def _read_topics(path) -> tuple[BagContents, dict[str, Columns | ObjectColumn], list[str]]:
+    """The recording read once, each message of a topic this analysis reads decoded into its topic's
+    column as it is read (:mod:`contour_monitor.recorded_columns`); the problems of what was left out."""
     factory = DecoderFactory()
-    by_topic: dict[str, list] = {}
-    sequences: dict[str, list[int]] = {}
-    failed: dict[str, int] = {}
-    for channel, message in sorted(bag.messages, key=lambda cm: cm[1].log_time):
-        if channel.topic not in wanted:
-            continue
-        try:
-            decoder = factory.decoder_for(channel.message_encoding, bag.schemas.get(channel.schema_id))
-            if decoder is None:
-                raise ValueError("no CDR decoder for its encoding")
-            decoded = decoder(message.data)
-        except Exception:  # noqa: BLE001 - a malformed message of any kind is counted, never raised
-            failed[channel.topic] = failed.get(channel.topic, 0) + 1
-            continue
-        by_topic.setdefault(channel.topic, []).append(decoded)
-        sequences.setdefault(channel.topic, []).append(message.sequence)
-    problems.extend(f"{t}: {n} messages could not be decoded: left out" for t, n in failed.items())
-    # The emulator's recorder writes the order of arrival on each topic as the sequence: distinct
-    # numbers put the topic's messages back in the order its readers saw them (see _ticks_taken).
-    for t, seq in sequences.items():
-        if len(set(seq)) == len(seq) and seq != sorted(seq):
-            order = sorted(range(len(seq)), key=seq.__getitem__)
-            by_topic[t] = [by_topic[t][i] for i in order]
-    return by_topic
+    by_topic: dict[str, Columns | ObjectColumn] = {}
+    by_channel: dict[int, Columns | ObjectColumn | None] = {}
+
+    def on_message(bag: BagContents, channel, log_time: int, sequence: int, data: bytes) -> None:
+        column = by_channel.get(channel.id, by_channel)
+        if column is by_channel:
+            column = by_channel[channel.id] = _column_of(bag, channel, by_topic, factory)
+        if column is not None:
+            column.add(log_time, sequence, data)
+
+    bag = read_bag(path, on_message)
+    problems = [bag.problem] if bag.problem else []
+    for t, type_name in bag.topic_types().items():
+        expected = _expected_type(t)
+        if expected is not None and type_name != expected:
+            problems.append(f"{t} is recorded as {type_name or 'untyped'}, not {expected}: left out")
+    problems.extend(
+        f"{t}: {c.undecodable} messages could not be decoded: left out"
+        for t, c in by_topic.items()
+        if c.undecodable
+    )
+    return bag, by_topic, problems
 
 
-def _usable(m, names: tuple[str, ...] | None, fields: tuple[str, ...]) -> bool:
-    """A JointState the graph's nodes would take (:mod:`cnc_ros.guard`): the joint names expected
-    (when known), one finite value per name in each of ``fields``."""
-    if names and tuple(m.name) != names:
-        return False
-    width = len(names) if names else len(m.name) or None
-    for f in fields:
-        values = getattr(m, f)
-        if width is not None and len(values) != width or not all(map(math.isfinite, values)):
-            return False
-    return True
-
-
-def _ticks_taken(messages, period: int, usable) -> list[tuple[int, object]]:
-    """``(tick, message)`` of the message of each tick the graph's readers took, in order of arrival.
-
-    A per-tick topic has one publisher sending its ticks in order (the plant, a servo, the
-    interpolator). A stray message (another publisher on the topic, as ``tests/test_graph_bad_input.py``
-    injects) must not stand in for the real one here either: as the nodes do, the first usable message
-    of a tick wins, and one stamped more than :data:`cnc_core.timebase.MAX_TICK_JUMP` after the newest
-    taken (a far-future stamp that arrived before its tick's real message) is left out. Without the
-    recorder's order of arrival (another recorder's file), log-time order stands in for it."""
-    taken: dict[int, object] = {}
-    newest = None
-    for m in messages:
-        k = _tick(m.header.stamp, period)
-        if k < 0 or k in taken or not usable(m):
-            continue
-        if newest is not None and k > newest + MAX_TICK_JUMP:
-            continue
-        taken[k] = m
-        newest = k if newest is None else max(newest, k)
-    return sorted(taken.items(), key=lambda km: km[0])
+def _column_of(bag: BagContents, channel, by_topic: dict, factory: DecoderFactory):
+    """The column of a channel's topic (None: a topic or a type this analysis does not read)."""
+    expected = _expected_type(channel.topic)
+    if expected is None:
+        return None
+    schema = bag.schemas.get(channel.schema_id)
+    if (schema.name if schema is not None else "") != expected:
+        return None
+    if channel.topic not in by_topic:
+        by_topic[channel.topic] = column_for(expected, channel.message_encoding, schema, factory)
+    return by_topic[channel.topic]
 
 
 def _common(values, default):
     """The value most of ``values`` share (the real publisher's, beside a few strays), else ``default``."""
     found = Counter(values).most_common(1)
     return found[0][0] if found else default
+
+
+def _joint_names(column: JointColumns | None, order: np.ndarray | None, default, skip_empty: bool):
+    """The joint names most messages of ``column`` carry, counted in the order of arrival."""
+    if column is None or not len(column):
+        return default
+    ids = np.frombuffer(column.name_id, dtype=np.int64)[order].tolist()
+    names = column.names
+    return _common((names[i] for i in ids if names[i] or not skip_empty), default)
 
 
 def _no_samples(n: int, na: int, n_reference: int = 2, n_tracking: int = 2) -> dict[str, np.ndarray]:
@@ -212,15 +182,30 @@ def _no_samples(n: int, na: int, n_reference: int = 2, n_tracking: int = 2) -> d
     return out
 
 
-def _program_info(by_topic: dict[str, list], problems: list[str]) -> dict | None:
+def _program_info(column: ObjectColumn | None, problems: list[str]) -> dict | None:
     """The last ``/cnc/program_info``, decoded (None, said in ``problems`` if it is not JSON)."""
-    if not by_topic.get("/cnc/program_info"):
+    if column is None or not len(column):
         return None
     try:
-        return json.loads(by_topic["/cnc/program_info"][-1].data)
+        return json.loads(column.in_order()[-1].data)
     except ValueError:
         problems.append("/cnc/program_info is not JSON: left out")
         return None
+
+
+def _clock_ticks(clock: Columns | None, order: np.ndarray | None, period: int) -> np.ndarray:
+    """The ticks ``/clock`` published, in log-time order (none without a ``/clock``)."""
+    if clock is None or not len(clock):
+        return np.array([], dtype=np.int64)
+    return clock.ticks(period)[order]
+
+
+def _sample_period(given: float | None, meta: dict | None, info: dict | None) -> float:
+    """The sample period (s): ``given``, else the run metadata's, else the program info's, else 1 ms."""
+    from_meta = (meta or {}).get("sample_period_s")
+    if given:
+        return given
+    return (from_meta if isinstance(from_meta, float) else (info or {}).get("sample_period_s")) or 0.001
 
 
 def read_recording(path: str | os.PathLike[str], sample_period_s: float | None = None) -> Recording:
@@ -230,41 +215,45 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
     the ticks run to the last feedback (or reference) tick. :attr:`Recording.problems` lists what is
     missing. Raises ``BagError`` for a path that is not a recording, ``ValueError`` for stamps that are
     not simulated ticks.
+
+    The file is read once, in the memory of its per-tick arrays and of about 100 bytes a per-tick
+    message (:mod:`contour_monitor.recorded_columns`), not of the messages as objects.
     """
-    bag = read_bag(path)
-    problems = [bag.problem] if bag.problem else []
-    by_topic = _decoded_by_topic(bag, problems)
+    bag, columns, problems = _read_topics(path)
     meta_record = bag.last_metadata(RUN_METADATA_NAME)
     meta = parse_run_metadata(meta_record) if meta_record is not None else None
-    info = _program_info(by_topic, problems)
-    from_meta = (meta or {}).get("sample_period_s")
-    Ts = sample_period_s or (
-        from_meta if isinstance(from_meta, float) else (info or {}).get("sample_period_s")
-    )
-    Ts = Ts or 0.001
+    info = _program_info(columns.get("/cnc/program_info"), problems)
+    Ts = _sample_period(sample_period_s, meta, info)
     period = period_ns(Ts)
-    fb_msgs = by_topic.get("/drive/feedback", [])
-    axes: tuple[str, ...] = _common((tuple(m.name) for m in fb_msgs if m.name), PATH_AXES)
+    orders = {t: c.order() for t, c in columns.items()}
+    feedback = columns.get("/drive/feedback")
+    axes: tuple[str, ...] = _joint_names(feedback, orders.get("/drive/feedback"), PATH_AXES, skip_empty=True)
     # The reference and the tracking error are of the path axes: x, y (and z on a machine with z).
-    tracks = by_topic.get("/monitor/tracking_error")
-    ref_names = _common((tuple(m.name) for m in by_topic.get("/cnc/reference", [])), None)
-    taken = _path_and_plant_ticks(by_topic, axes, ref_names, period)
-    source = taken["/drive/feedback"] or taken["/cnc/reference"]
-    n = source[-1][0] + 1 if source else 0
+    reference = columns.get("/cnc/reference")
+    ref_names = _joint_names(reference, orders.get("/cnc/reference"), None, skip_empty=False)
+    taken = {
+        t: _ticks_taken(
+            columns.get(t), orders.get(t), period, ref_names if t == "/cnc/reference" else axes, (0,)
+        )
+        for t in ("/cnc/reference", "/drive/feedback", "/drive/true_state")
+    }
+    source = taken["/drive/feedback"] if len(taken["/drive/feedback"][0]) else taken["/cnc/reference"]
+    n = int(source[0][-1]) + 1 if len(source[0]) else 0
     if n > MAX_TICKS:
         raise ValueError(
             f"{str(bag.path)!r}: stamps reach tick {n - 1}, past 1 h: not the emulator's sim time"
         )
-    path_widths = (len(ref_names) if ref_names else 2, len(tracks[0].position) if tracks else 2)
+    tracks = columns.get("/monitor/tracking_error")
+    n_tracking = 2
+    if tracks is not None and len(tracks):
+        first = int(orders["/monitor/tracking_error"][0])
+        n_tracking = int(np.frombuffer(tracks.lengths, dtype=np.int64)[3 * first])
     rec = Recording(
         sample_period_s=Ts,
         axes=axes,
         ticks=n,
-        **_no_samples(n, len(axes), *path_widths),
-        clock_ticks=np.array(
-            [stamp_to_tick(m.clock.sec, m.clock.nanosec, period) for m in by_topic.get("/clock", [])],
-            dtype=np.int64,
-        ),
+        **_no_samples(n, len(axes), len(ref_names) if ref_names else 2, n_tracking),
+        clock_ticks=_clock_ticks(columns.get("/clock"), orders.get("/clock"), period),
         program_info=info,
         message_counts=bag.message_counts(),
         complete=bag.complete,
@@ -273,61 +262,149 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
         topic_types=bag.topic_types(),
         summary_counts=bag.summary_counts,
     )
-    _fill_drive(rec, by_topic, taken, period)
-    _fill_monitor(rec, by_topic, period)
+    _fill_drive(rec, columns, orders, taken, period)
+    _fill_monitor(rec, columns, orders, period)
     return rec
 
 
-def _path_and_plant_ticks(by_topic: dict[str, list], axes, ref_names, period: int) -> dict[str, list]:
-    """The reference's and the plant's messages the graph's readers took, by topic (:func:`_ticks_taken`)."""
-    # The position only: a recording may leave the other fields empty (the analysis reads them as given).
-    fields = dict.fromkeys(("/cnc/reference", "/drive/feedback", "/drive/true_state"), ("position",))
-    return {
-        t: _ticks_taken(
-            by_topic.get(t, []),
-            period,
-            lambda m, names=(ref_names if t == "/cnc/reference" else axes), f=f: _usable(m, names, f),
-        )
-        for t, f in fields.items()
-    }
+def _ticks_taken(
+    column: JointColumns | None, order: np.ndarray | None, period: int, names, fields: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(ticks, messages)``, by tick: of each tick, the index in ``column`` of the message the graph's
+    readers took.
+
+    A per-tick topic has one publisher sending its ticks in order (the plant, a servo, the
+    interpolator). A stray message (another publisher on the topic, as ``tests/test_graph_bad_input.py``
+    injects) must not stand in for the real one here either: as the nodes do
+    (:mod:`cnc_ros.guard`), only a message with the joint names expected (when known) and one finite
+    value per name in each of ``fields`` (0 position, 1 velocity, 2 effort) is usable; the first usable
+    message of a tick wins, and one stamped more than :data:`cnc_core.timebase.MAX_TICK_JUMP` after the
+    newest taken (a far-future stamp that arrived before its tick's real message) is left out. Without
+    the recorder's order of arrival (another recorder's file), log-time order stands in for it."""
+    if column is None or not len(column):
+        return np.array([], dtype=np.int64), np.array([], dtype=np.int64)
+    ks = column.ticks(period)[order]
+    usable = _usable(column, names, fields)[order] & (ks >= 0)
+    steps = np.diff(ks)
+    if usable.all() and np.all(steps > 0) and np.all(steps <= MAX_TICK_JUMP):
+        return ks, order  # every message taken: the run without strays
+    taken: dict[int, int] = {}
+    newest = None
+    for k, i, ok in zip(ks.tolist(), order.tolist(), usable.tolist(), strict=True):
+        if not ok or k in taken:
+            continue
+        if newest is not None and k > newest + MAX_TICK_JUMP:
+            continue
+        taken[k] = i
+        newest = k if newest is None else max(newest, k)
+    by_tick = sorted(taken.items())
+    return np.array([k for k, _ in by_tick], dtype=np.int64), np.array(
+        [i for _, i in by_tick], dtype=np.int64
+    )
 
 
-def _fill_drive(rec: Recording, by_topic: dict[str, list], taken: dict[str, list], period: int) -> None:
+def _usable(column: JointColumns, names: tuple[str, ...] | None, fields: tuple[int, ...]) -> np.ndarray:
+    """Per message: a JointState the graph's nodes would take (:mod:`cnc_ros.guard`): the joint names
+    expected (when known), one finite value per name in each of ``fields``."""
+    lengths, starts, values = column.field_arrays()
+    name_id = np.frombuffer(column.name_id, dtype=np.int64)
+    counts = np.array([len(nm) for nm in column.names], dtype=np.int64)[name_id]
+    ok = np.ones(len(column), dtype=bool)
+    if names:
+        ok &= np.array([nm == names for nm in column.names], dtype=bool)[name_id]
+    width = np.full(len(column), len(names)) if names else counts
+    not_finite = np.concatenate(([0], np.cumsum(~np.isfinite(values))))
+    for f in fields:
+        ok &= (width == 0) | (lengths[:, f] == width)
+        ok &= not_finite[starts[:, f] + lengths[:, f]] == not_finite[starts[:, f]]
+    return ok
+
+
+def _put_rows(target: np.ndarray, ks: np.ndarray, rows, lengths: np.ndarray, scale: float | None) -> None:
+    """``target[k, :len] = row * scale`` for each message, in order (a later one of a tick wins); ticks
+    outside ``target`` are left out. ``rows(c)`` gives column ``c`` of every message (valid where its
+    length exceeds ``c``)."""
+    inside = (ks >= 0) & (ks < len(target))
+    for c in range(target.shape[1]):
+        sel = inside & (lengths > c)
+        if not sel.any():
+            continue
+        values = rows(c)[sel]
+        if scale is not None:
+            values = values * scale
+        kk = ks[sel]
+        last = len(kk) - 1 - np.unique(kk[::-1], return_index=True)[1]
+        target[kk[last], c] = values[last]
+
+
+def _joint_field(column: JointColumns, idx: np.ndarray, f: int):
+    """``(lengths, rows)`` of field ``f`` of the messages ``idx`` (see :func:`_put_rows`)."""
+    lengths, starts, values = column.field_arrays()
+    lengths, starts = lengths[idx, f], starts[idx, f]
+
+    def rows(c: int) -> np.ndarray:
+        out = np.full(len(idx), np.nan)
+        has = lengths > c
+        out[has] = values[starts[has] + c]
+        return out
+
+    return lengths, rows
+
+
+def _fill_drive(rec: Recording, columns: dict, orders: dict, taken: dict, period: int) -> None:
     """The reference, the plant's and the servos' signals of ``rec``: of each tick, the message the
     graph's readers took (:func:`_ticks_taken`)."""
-    for k, m in taken["/cnc/reference"]:
-        _put(rec.reference_mm, k, [v * 1e3 for v in m.position])
-        _put(rec.reference_velocity_mm_s, k, [v * 1e3 for v in m.velocity])
-    for k, m in taken["/drive/feedback"]:
-        _put(rec.feedback_position_mm, k, [v * 1e3 for v in m.position])
-        _put(rec.feedback_velocity_rad_s, k, m.velocity)
-    for k, m in taken["/drive/true_state"]:
-        _put(rec.true_position_mm, k, [v * 1e3 for v in m.position])
-        _put(rec.true_velocity_rad_s, k, m.velocity)
-        _put(rec.disturbance_torque_nm, k, m.effort)
+    for topic, targets in (
+        ("/cnc/reference", ((rec.reference_mm, 1e3), (rec.reference_velocity_mm_s, 1e3))),
+        ("/drive/feedback", ((rec.feedback_position_mm, 1e3), (rec.feedback_velocity_rad_s, None))),
+        (
+            "/drive/true_state",
+            ((rec.true_position_mm, 1e3), (rec.true_velocity_rad_s, None), (rec.disturbance_torque_nm, None)),
+        ),
+    ):
+        ks, idx = taken[topic]
+        for f, (target, scale) in enumerate(targets):
+            lengths, rows = _joint_field(columns[topic], idx, f) if len(idx) else (np.array([], int), None)
+            _put_rows(target, ks, rows, lengths, scale)
     n = rec.ticks
     for i, a in enumerate(rec.axes):
         joint = (a,)
-        commands = by_topic.get(f"/axis_{a}/command", [])
-        for k, m in _ticks_taken(commands, period, lambda m, j=joint: _usable(m, j, ("effort",))):
-            if k < n:
-                rec.command_v[k, i] = float(m.effort[0])
-        estimates = by_topic.get(f"/axis_{a}/estimate", [])
-        fields = ("position", "velocity", "effort")
-        for k, m in _ticks_taken(estimates, period, lambda m, j=joint, f=fields: _usable(m, j, f)):
-            if k < n:
-                rec.estimate[k, i] = (m.position[0] * 1e3, m.velocity[0], m.effort[0])
+        topic = f"/axis_{a}/command"
+        ks, idx = _ticks_taken(columns.get(topic), orders.get(topic), period, joint, (2,))
+        if len(idx):
+            _, rows = _joint_field(columns[topic], idx, 2)
+            inside = ks < n
+            rec.command_v[ks[inside], i] = rows(0)[inside]
+        topic = f"/axis_{a}/estimate"
+        ks, idx = _ticks_taken(columns.get(topic), orders.get(topic), period, joint, (0, 1, 2))
+        if len(idx):
+            inside = ks < n
+            for f, scale in ((0, 1e3), (1, None), (2, None)):
+                _, rows = _joint_field(columns[topic], idx, f)
+                values = rows(0)[inside]
+                rec.estimate[ks[inside], i, f] = values * scale if scale is not None else values
 
 
-def _fill_monitor(rec: Recording, by_topic: dict[str, list], period: int) -> None:
+def _fill_monitor(rec: Recording, columns: dict, orders: dict, period: int) -> None:
     """The monitor's outputs of ``rec`` from their messages."""
-    for m in by_topic.get("/monitor/contour_error", []):
-        k = _tick(m.header.stamp, period)
-        _put(rec.contour_error_mm, k, (m.vector.x * 1e3, m.vector.y * 1e3))
-    for m in by_topic.get("/monitor/tracking_error", []):
-        k = _tick(m.header.stamp, period)
-        _put(rec.tracking_error_mm, k, [v * 1e3 for v in m.position])
-    for m in by_topic.get("/diagnostics", []):
+    contour = columns.get("/monitor/contour_error")
+    if contour is not None and len(contour):
+        order = orders["/monitor/contour_error"]
+        xyz = contour.xyz()[order]
+        _put_rows(
+            rec.contour_error_mm,
+            contour.ticks(period)[order],
+            lambda c: xyz[:, c],
+            np.full(len(order), 2),
+            1e3,
+        )
+    tracks = columns.get("/monitor/tracking_error")
+    if tracks is not None and len(tracks):
+        order = orders["/monitor/tracking_error"]
+        lengths, rows = _joint_field(tracks, order, 0)
+        _put_rows(rec.tracking_error_mm, tracks.ticks(period)[order], rows, lengths, 1e3)
+    diagnostics = columns.get("/diagnostics")
+    for m in diagnostics.in_order() if diagnostics is not None else ():
         rec.diagnostics += [
             {
                 "tick": _tick(m.header.stamp, period),
@@ -338,7 +415,8 @@ def _fill_monitor(rec: Recording, by_topic: dict[str, list], period: int) -> Non
             }
             for s in m.status
         ]
-    for m in by_topic.get("/monitor/statistics", []):
+    statistics = columns.get("/monitor/statistics")
+    for m in statistics.in_order() if statistics is not None else ():
         rec.statistics.append(
             {
                 "tick": _tick(m.header.stamp, period),
