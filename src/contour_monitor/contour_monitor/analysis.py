@@ -216,7 +216,7 @@ def read_recording(path: str | os.PathLike[str], sample_period_s: float | None =
     missing. Raises ``BagError`` for a path that is not a recording, ``ValueError`` for stamps that are
     not simulated ticks.
 
-    The file is read once, in the memory of its per-tick arrays and of about 100 bytes a per-tick
+    The file is read once, in the memory of its per-tick arrays and of about 140 bytes a per-tick
     message (:mod:`contour_monitor.recorded_columns`), not of the messages as objects.
     """
     bag, columns, problems = _read_topics(path)
