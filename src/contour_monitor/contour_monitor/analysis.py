@@ -25,7 +25,14 @@ from cnc_core.timebase import MAX_TICK_JUMP, period_ns, stamp_to_tick
 from cnc_interpolator.toolpath import Toolpath
 from contour_monitor.bag_reader import BagContents, mcap_file_of, read_bag
 from contour_monitor.contour3d import contour_estimator
-from contour_monitor.recorded_columns import Columns, JointColumns, ObjectColumn, column_for
+from contour_monitor.recorded_columns import (
+    UNDECODABLE,
+    Columns,
+    JointColumns,
+    ObjectColumn,
+    column_for,
+    decoding_for,
+)
 from contour_monitor.run_metadata import RUN_METADATA_NAME, parse_run_metadata
 from contour_monitor.tracking import TrackingErrorEstimator
 from contour_monitor.windows import REST_WINDOW_TICKS, MetricWindows, WindowedMetrics
@@ -116,17 +123,20 @@ def _expected_type(topic: str) -> str | None:
 
 def _read_topics(path) -> tuple[BagContents, dict[str, Columns | ObjectColumn], list[str]]:
     """The recording read once, each message of a topic this analysis reads decoded into its topic's
-    column as it is read (:mod:`contour_monitor.recorded_columns`); the problems of what was left out."""
+    column as it is read (:mod:`contour_monitor.recorded_columns`); the problems of what was left out.
+
+    A topic is read when its type (its last channel's, :meth:`BagContents.topic_types`) is the one
+    expected; the messages of a channel of another type on it are undecodable."""
     factory = DecoderFactory()
     by_topic: dict[str, Columns | ObjectColumn] = {}
-    by_channel: dict[int, Columns | ObjectColumn | None] = {}
+    by_channel: dict[int, tuple] = {}  # channel id: (its record, its topic's column, its decoding)
 
     def on_message(bag: BagContents, channel, log_time: int, sequence: int, data: bytes) -> None:
-        column = by_channel.get(channel.id, by_channel)
-        if column is by_channel:
-            column = by_channel[channel.id] = _column_of(bag, channel, by_topic, factory)
-        if column is not None:
-            column.add(log_time, sequence, data)
+        entry = by_channel.get(channel.id)
+        if entry is None or entry[0] is not channel:  # a channel record redefined: read anew
+            entry = by_channel[channel.id] = (channel, *_column_of(bag, channel, by_topic, factory))
+        if entry[1] is not None:
+            entry[1].add(log_time, sequence, data, entry[2])
 
     bag = read_bag(path, on_message)
     problems = [bag.problem] if bag.problem else []
@@ -134,6 +144,7 @@ def _read_topics(path) -> tuple[BagContents, dict[str, Columns | ObjectColumn], 
         expected = _expected_type(t)
         if expected is not None and type_name != expected:
             problems.append(f"{t} is recorded as {type_name or 'untyped'}, not {expected}: left out")
+            by_topic.pop(t, None)
     problems.extend(
         f"{t}: {c.undecodable} messages could not be decoded: left out"
         for t, c in by_topic.items()
@@ -142,17 +153,21 @@ def _read_topics(path) -> tuple[BagContents, dict[str, Columns | ObjectColumn], 
     return bag, by_topic, problems
 
 
-def _column_of(bag: BagContents, channel, by_topic: dict, factory: DecoderFactory):
-    """The column of a channel's topic (None: a topic or a type this analysis does not read)."""
+def _column_of(bag: BagContents, channel, by_topic: dict, factory: DecoderFactory) -> tuple:
+    """``(column, decoding)`` of a channel: its topic's column (None: a topic this analysis does not
+    read) and how its payloads are read (undecodable: a schema of another type)."""
     expected = _expected_type(channel.topic)
     if expected is None:
-        return None
+        return None, None
     schema = bag.schemas.get(channel.schema_id)
-    if (schema.name if schema is not None else "") != expected:
-        return None
+    decoding = (
+        decoding_for(expected, channel.message_encoding, schema, factory)
+        if schema is not None and schema.name == expected
+        else UNDECODABLE
+    )
     if channel.topic not in by_topic:
         by_topic[channel.topic] = column_for(expected, channel.message_encoding, schema, factory)
-    return by_topic[channel.topic]
+    return by_topic[channel.topic], decoding
 
 
 def _common(values, default):

@@ -11,8 +11,10 @@ them against the messages it read.
 :func:`read_bag` keeps every message; given ``on_message`` it hands each one over as it is read and keeps
 none, so that a long recording is read in the memory of what the caller keeps of it. The records
 inside a chunk are split here (``struct`` over the decompressed bytes) rather than by the ``mcap``
-library's per-field stream, which costs about 10 µs a message: a chunk is still taken whole or not
-at all, as the library takes it.
+library's per-field stream, which costs about 10 µs a message: a chunk is taken whole or not at all,
+and one whose records do not fill it exactly is unreadable (the library would read a record that
+overruns its chunk as far as it goes). An exception raised by ``on_message`` is the caller's: it
+propagates as it is, never taken for a damaged file.
 
 A path that is not a recording at all (missing, empty, not an MCAP, a directory holding no or several
 ``.mcap`` files) raises :class:`BagError` with one line naming it. A rosbag2 bag directory
@@ -133,8 +135,15 @@ def read_bag(path: str | os.PathLike[str], on_message: OnMessage | None = None) 
         if not isinstance(first, Header):
             raise BagError(f"{str(mcap)!r} does not start with an MCAP header")
         bag = BagContents(mcap, first.profile, first.library, file_size=size)
-        _read_records(bag, records, stream, on_message)
+        try:
+            _read_records(bag, records, stream, on_message)
+        except _CallerError as exc:
+            raise exc.__cause__ from None
     return bag
+
+
+class _CallerError(Exception):
+    """Carries an exception of ``on_message`` past the handlers of a damaged file (its ``__cause__``)."""
 
 
 _SKIPPED_INDEX = MessageIndex(channel_id=0, records=[])
@@ -188,10 +197,17 @@ def _chunk_records(chunk: Chunk) -> list:
             if length < _MESSAGE_HEAD.size:
                 raise ValueError(f"a message record of {length} bytes")
             out.append((*_MESSAGE_HEAD.unpack_from(data, body), data[body + _MESSAGE_HEAD.size : pos]))
-        elif opcode == schema:
-            out.append(Schema.read(ReadDataStream(BytesIO(data[body:pos]))))
-        elif opcode == channel:
-            out.append(Channel.read(ReadDataStream(BytesIO(data[body:pos]))))
+        elif opcode in (schema, channel):
+            try:
+                record = (Schema if opcode == schema else Channel).read(
+                    ReadDataStream(BytesIO(data[body:pos]))
+                )
+            except (McapError, struct.error, ValueError) as exc:
+                kind = "schema" if opcode == schema else "channel"
+                raise ValueError(
+                    f"a {kind} record of a chunk is damaged ({exc or type(exc).__name__})"
+                ) from None
+            out.append(record)
     return out
 
 
@@ -213,7 +229,10 @@ def _read_records(bag: BagContents, records, stream, on_message: OnMessage | Non
             # Message's fields in their declared order: channel_id, log_time, data, publish_time, sequence
             bag.messages.append((channel, Message(channel_id, log_time, data, publish_time, sequence)))
         else:
-            on_message(bag, channel, log_time, sequence, data)
+            try:
+                on_message(bag, channel, log_time, sequence, data)
+            except Exception as exc:
+                raise _CallerError from exc
         return True
 
     try:
@@ -240,12 +259,14 @@ def _read_records(bag: BagContents, records, stream, on_message: OnMessage | Non
                 bag.complete = True
             bag.bytes_read = stream.tell()
     except _UNREADABLE as exc:
-        reason = (
-            "the file ends inside a record" if isinstance(exc, EndOfFile) else str(exc) or type(exc).__name__
-        )
+        if isinstance(exc, EndOfFile):
+            at_end = bag.bytes_read == bag.file_size
+            ending = ": the file ends there" if at_end else ": the rest is a record cut short"
+        else:
+            ending = f", the rest unreadable ({str(exc) or type(exc).__name__})"
         bag.problem = (
             f"cut short: no footer or summary; read sequentially, {read} messages up to byte "
-            f"{bag.bytes_read} of {bag.file_size}, the rest unreadable ({reason})"
+            f"{bag.bytes_read} of {bag.file_size}{ending}"
         )
         return
     _finish(bag, counts_by_channel)

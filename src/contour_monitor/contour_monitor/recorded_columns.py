@@ -1,11 +1,11 @@
 """The per-tick messages of a recording, decoded as they are read into columns of numbers.
 
-A 10-minute run records about 6 million per-tick messages. Decoded by ``mcap_ros2`` into Python
-objects and kept, they took about 1.3 KB and 45 µs each, so that reading such a run back took 9 GB.
+A 10-minute run records about 7 million per-tick messages. Decoded by ``mcap_ros2`` into Python
+objects and kept, they took about 1.3 KB and 32 µs each, so that reading such a run back took 9 GB.
 Here each message of the three per-tick types (``sensor_msgs/JointState``,
 ``geometry_msgs/Vector3Stamped``, ``rosgraph_msgs/Clock``) goes into typed arrays as it is read
-(about 100 bytes for a two-axis JointState); the low-rate topics (diagnostics, statistics, the
-program's description) are kept as ``mcap_ros2`` objects.
+(about 140 bytes and 6 µs a message in all, ``bench/read_back.py``); the low-rate topics
+(diagnostics, statistics, the program's description) are kept as ``mcap_ros2`` objects.
 
 The CDR payload (XCDR1, little-endian) is read exactly as ``mcap_ros2``'s ``CdrReader`` reads it:
 alignment counted from the end of the 4-byte encapsulation header, a string's length counting its
@@ -13,7 +13,8 @@ NUL, an empty string of length 0 or 1, bytes past the last field ignored. Messag
 nearly all share one layout (the same frame id and joint names, so the same offsets), which is
 unpacked by one precompiled ``struct`` once it has been checked. Whatever is not read that way (a
 big-endian payload, one that runs short or is not UTF-8, a schema other than the standard
-definition) is decoded by ``mcap_ros2``, so that it is accepted or refused as before.
+``ros2msg`` definition) is decoded by ``mcap_ros2``, so that it is accepted or refused as
+``mcap_ros2`` would; a schema ``mcap_ros2`` cannot parse makes its channel's messages undecodable.
 
 Nothing here imports rclpy.
 """
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import struct
 from array import array
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +31,17 @@ from mcap_ros2.decoder import DecoderFactory
 
 from contour_monitor.message_definitions import full_message_definition
 
-__all__ = ["Columns", "JointColumns", "ObjectColumn", "StampColumns", "VectorColumns", "column_for"]
+__all__ = [
+    "UNDECODABLE",
+    "Columns",
+    "Decoding",
+    "JointColumns",
+    "ObjectColumn",
+    "StampColumns",
+    "VectorColumns",
+    "column_for",
+    "decoding_for",
+]
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time: int32 sec, uint32 nanosec
 _U32 = struct.Struct("<I")
@@ -171,20 +183,20 @@ class Columns:
 
     type_name = ""
 
-    def __init__(self, decode_object):
+    def __init__(self, decoding: Decoding):
         self.log_time = array("q")
         self.sequence = array("q")
         self.stamp_ns = array("q")
         self.undecodable = 0
-        self._decode_object = decode_object  # the mcap_ros2 decoder of the topic's schema, or None
+        self.decoding = decoding  #: of the payloads :meth:`add` is given without one
         self._layout: _Layout | None = None
-        self._fast = False  # read here, not by mcap_ros2 (:func:`column_for` decides)
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
 
-    def add(self, log_time: int, sequence: int, data: bytes) -> None:
-        fields = self._fields(data)
+    def add(self, log_time: int, sequence: int, data: bytes, decoding: Decoding | None = None) -> None:
+        """One message: ``data`` read as ``decoding`` says (its channel's; default :attr:`decoding`)."""
+        fields = self._fields(data, decoding or self.decoding)
         if fields is None:
             self.undecodable += 1
             return
@@ -194,8 +206,8 @@ class Columns:
         self.stamp_ns.append(sec * 1_000_000_000 + nanosec)
         self._keep(rest)
 
-    def _fields(self, data: bytes):
-        if self._fast:
+    def _fields(self, data: bytes, decoding: Decoding):
+        if decoding.fast:
             layout = self._layout
             if layout is not None and len(data) == layout.size and data[1] & 1:
                 fields = self._in_layout(data, layout)
@@ -207,7 +219,7 @@ class Columns:
             except (_NotReadHereError, struct.error, UnicodeDecodeError):
                 pass
         try:
-            return self._from_object(self._decode_object(data))
+            return self._from_object(decoding.decode(data))
         except Exception:  # noqa: BLE001 - a malformed message of any kind is counted, never raised
             return None
 
@@ -254,8 +266,8 @@ class JointColumns(Columns):
 
     type_name = JOINT_STATE
 
-    def __init__(self, decode_object):
-        super().__init__(decode_object)
+    def __init__(self, decoding: Decoding):
+        super().__init__(decoding)
         self.names: list[tuple[str, ...]] = []
         self._name_ids: dict[tuple[str, ...], int] = {}
         self.name_id = array("q")
@@ -295,8 +307,8 @@ class VectorColumns(Columns):
 
     type_name = VECTOR3_STAMPED
 
-    def __init__(self, decode_object):
-        super().__init__(decode_object)
+    def __init__(self, decoding: Decoding):
+        super().__init__(decoding)
         self.values = array("d")
 
     def _keep(self, rest) -> None:
@@ -330,21 +342,19 @@ class StampColumns(Columns):
 class ObjectColumn:
     """A low-rate topic: its messages decoded by ``mcap_ros2`` and kept as objects."""
 
-    def __init__(self, decode_object):
+    def __init__(self, decoding: Decoding):
         self.log_time = array("q")
         self.sequence = array("q")
         self.objects: list = []
         self.undecodable = 0
-        self._decode_object = decode_object
+        self.decoding = decoding
 
     def __len__(self) -> int:
         return len(self.objects)
 
-    def add(self, log_time: int, sequence: int, data: bytes) -> None:
+    def add(self, log_time: int, sequence: int, data: bytes, decoding: Decoding | None = None) -> None:
         try:
-            if self._decode_object is None:
-                raise ValueError("no CDR decoder for its encoding")
-            m = self._decode_object(data)
+            m = (decoding or self.decoding).decode(data)
         except Exception:  # noqa: BLE001 - a malformed message of any kind is counted, never raised
             self.undecodable += 1
             return
@@ -371,25 +381,48 @@ def _standard_definition(type_name: str) -> str | None:
 _DEFINITIONS: dict[str, str | None] = {}
 
 
-def column_for(type_name: str, message_encoding: str, schema, factory: DecoderFactory):
-    """A new column for a channel of ``type_name`` (the type this analysis expects of its topic).
+@dataclass(frozen=True)
+class Decoding:
+    """How the payloads of one channel are read: here (``fast``, falling back to ``mcap_ros2`` for
+    what is not read here) or by ``mcap_ros2`` alone; with no ``mcap_ros2`` decoder, every payload
+    not read here is undecodable."""
 
-    The payloads are read by this module only where the channel is CDR under the standard definition
-    of its type; else each goes to ``mcap_ros2`` (and with no decoder at all, is undecodable)."""
-    decoder = factory.decoder_for(message_encoding, schema)
-    cls = _COLUMNS.get(type_name)
-    if cls is None:
-        return ObjectColumn(decoder)
+    fast: bool
+    decode_object: Callable[[bytes], object] | None
+
+    def decode(self, data: bytes):
+        if self.decode_object is None:
+            raise ValueError("no CDR decoder for its encoding and schema")
+        return self.decode_object(data)
+
+
+#: A channel whose payloads are all undecodable (a schema of another type on a topic this reads).
+UNDECODABLE = Decoding(False, None)
+
+
+def decoding_for(type_name: str, message_encoding: str, schema, factory: DecoderFactory) -> Decoding:
+    """How a channel of ``type_name`` (the type the analysis expects of its topic) is read: here only
+    where it is CDR under the standard ``ros2msg`` definition of its type; else by ``mcap_ros2``."""
+    try:
+        decoder = factory.decoder_for(message_encoding, schema)
+    except Exception:  # noqa: BLE001 - a schema mcap_ros2 cannot parse makes its messages undecodable
+        decoder = None
     if type_name not in _DEFINITIONS:
         _DEFINITIONS[type_name] = _standard_definition(type_name)
     standard = _DEFINITIONS[type_name]
-    text = schema.data.decode("utf-8", "replace") if schema is not None else None
-    column = cls(decoder)
-    column._fast = message_encoding == "cdr" and standard is not None and text == standard
-    if decoder is None and not column._fast:
-        column._decode_object = _no_decoder
-    return column
+    fast = (
+        type_name in _COLUMNS
+        and message_encoding == "cdr"
+        and schema is not None
+        and schema.encoding == "ros2msg"
+        and standard is not None
+        and schema.data.decode("utf-8", "replace") == standard
+    )
+    return Decoding(fast, decoder)
 
 
-def _no_decoder(data: bytes):
-    raise ValueError("no CDR decoder for its encoding")
+def column_for(type_name: str, message_encoding: str, schema, factory: DecoderFactory):
+    """A new column for a topic of ``type_name``, its payloads read as its first channel's
+    (:func:`decoding_for`) unless :meth:`Columns.add` is given another channel's."""
+    decoding = decoding_for(type_name, message_encoding, schema, factory)
+    return _COLUMNS.get(type_name, ObjectColumn)(decoding)

@@ -128,3 +128,39 @@ def test_what_is_not_a_recording_is_one_line(tmp_path):
         with pytest.raises(BagError, match=words) as info:
             read_bag(path)
         assert "\n" not in str(info.value)
+
+
+def _one_chunk_file(path) -> None:
+    """A whole file, uncompressed, whose one chunk holds a JointState schema, its channel and a message."""
+    from mcap.writer import CompressionType, Writer
+
+    with open(path, "wb") as stream:
+        w = Writer(stream, compression=CompressionType.NONE)
+        w.start(profile="ros2", library="test")
+        sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", b"string[] name\n")
+        cid = w.register_channel("/drive/feedback", "cdr", sid)
+        w.add_message(cid, log_time=1, data=b"\x00\x01\x00\x00", publish_time=1, sequence=0)
+        w.finish()
+
+
+def test_an_exception_of_on_message_is_the_caller_s_not_a_damaged_file(tmp_path):
+    path = tmp_path / "whole.mcap"
+    _one_chunk_file(path)
+
+    def refuse(bag, channel, log_time, sequence, data):
+        raise KeyError("the caller's own")
+
+    with pytest.raises(KeyError, match="the caller's own"):
+        read_bag(path, refuse)
+
+
+def test_a_damaged_schema_record_inside_a_chunk_is_named(tmp_path):
+    path = tmp_path / "whole.mcap"
+    _one_chunk_file(path)
+    data = path.read_bytes()
+    name = b"sensor_msgs/msg/JointState"
+    at = data.index(len(name).to_bytes(4, "little") + name)  # the first: the schema inside the chunk
+    path.write_bytes(data[:at] + b"\xff\xff\x00\x00" + data[at + 4 :])  # its name runs past its record
+    bag = read_bag(path)
+    assert not bag.complete and not bag.messages
+    assert "a schema record of a chunk is damaged" in bag.problem, bag.problem

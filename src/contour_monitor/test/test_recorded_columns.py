@@ -208,3 +208,57 @@ def test_a_long_recording_is_read_in_about_a_hundred_bytes_a_message(tmp_path):
     # a tick here, 96 bytes a message; with the columns, under 400 bytes a message in all
     print(f"{per_message:.0f} bytes a message")
     assert per_message < 400, per_message
+
+
+def _feedback(k: int) -> bytes:
+    m = JointState(name=["x", "y"], position=[k * 1e-3, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0])
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * 1_000_000, 10**9)
+    return rclpy_serialization.serialize_message(m)
+
+
+def _write_channels(path, channels: list[tuple[str, bytes]], ticks: int = 10) -> None:
+    """``/drive/feedback`` on one channel per ``(schema name, schema text)``, in turn: each channel
+    carries ``ticks`` messages (ticks 0, 1, ...) of the graph's feedback."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as stream:
+        w = Writer(stream)
+        w.start(profile="ros2", library="test")
+        ids = []
+        for name, text in channels:
+            ids.append(w.register_channel("/drive/feedback", "cdr", w.register_schema(name, "ros2msg", text)))
+        for cid in ids:
+            for k in range(ticks):
+                w.add_message(cid, log_time=k * 1_000_000, data=_feedback(k), publish_time=0, sequence=k)
+        w.finish()
+
+
+STANDARD = full_message_definition(JOINT_STATE).encode()
+
+
+def test_a_joint_state_schema_mcap_ros2_cannot_parse_makes_its_messages_undecodable(tmp_path):
+    """As with mcap_ros2's objects: the file is read to its end, the topic's messages counted, none
+    taken, and nothing raised."""
+    path = tmp_path / "unparsable.mcap"
+    _write_channels(path, [(JOINT_STATE, b"foo bar baz\n")])
+    rec = read_recording(path)
+    assert rec.complete
+    assert "/drive/feedback: 10 messages could not be decoded: left out" in rec.problems, rec.problems
+    assert rec.ticks == 0
+
+
+def test_a_topic_whose_last_channel_is_of_another_type_is_left_out(tmp_path):
+    path = tmp_path / "retyped.mcap"
+    _write_channels(path, [(JOINT_STATE, STANDARD), ("std_msgs/msg/String", b"string data\n")])
+    rec = read_recording(path)
+    assert any(p.startswith("/drive/feedback is recorded as std_msgs/msg/String") for p in rec.problems)
+    assert rec.ticks == 0  # nothing of the topic is used, the channel of the right type neither
+
+
+def test_a_channel_of_another_type_before_the_topic_s_own_is_undecodable(tmp_path):
+    path = tmp_path / "stray_channel.mcap"
+    _write_channels(path, [("std_msgs/msg/String", b"string data\n"), (JOINT_STATE, STANDARD)])
+    rec = read_recording(path)
+    assert "/drive/feedback: 10 messages could not be decoded: left out" in rec.problems, rec.problems
+    assert rec.ticks == 10
+    np.testing.assert_array_equal(rec.feedback_position_mm[:, 0], np.arange(10) * 1e-3 * 1e3)
