@@ -35,8 +35,6 @@ ROSDEP_KEYS = {
     "distributed": "python3-distributed",
     "pyarrow": "python3-pyarrow",
     "numba": "python3-numba",
-    "zstandard": "python3-zstandard",
-    "lz4": "python3-lz4",
 }
 
 _IMPORT_ERRORS = {"ImportError", "ModuleNotFoundError"}

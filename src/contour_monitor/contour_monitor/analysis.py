@@ -166,7 +166,7 @@ def _column_of(bag: BagContents, channel, by_topic: dict, factory: DecoderFactor
         else UNDECODABLE
     )
     if channel.topic not in by_topic:
-        by_topic[channel.topic] = column_for(expected, channel.message_encoding, schema, factory)
+        by_topic[channel.topic] = column_for(expected, decoding)
     return by_topic[channel.topic], decoding
 
 
@@ -381,23 +381,24 @@ def _fill_drive(rec: Recording, columns: dict, orders: dict, taken: dict, period
         for f, (target, scale) in enumerate(targets):
             lengths, rows = _joint_field(columns[topic], idx, f) if len(idx) else (np.array([], int), None)
             _put_rows(target, ks, rows, lengths, scale)
-    n = rec.ticks
     for i, a in enumerate(rec.axes):
-        joint = (a,)
-        topic = f"/axis_{a}/command"
-        ks, idx = _ticks_taken(columns.get(topic), orders.get(topic), period, joint, (2,))
-        if len(idx):
-            _, rows = _joint_field(columns[topic], idx, 2)
-            inside = ks < n
-            rec.command_v[ks[inside], i] = rows(0)[inside]
-        topic = f"/axis_{a}/estimate"
-        ks, idx = _ticks_taken(columns.get(topic), orders.get(topic), period, joint, (0, 1, 2))
-        if len(idx):
-            inside = ks < n
-            for f, scale in ((0, 1e3), (1, None), (2, None)):
-                _, rows = _joint_field(columns[topic], idx, f)
-                values = rows(0)[inside]
-                rec.estimate[ks[inside], i, f] = values * scale if scale is not None else values
+        # Each target is one column of the arrays (a view), filled in place.
+        command = ((2, rec.command_v[:, i : i + 1], None),)
+        _put_joint_fields(columns, orders, period, f"/axis_{a}/command", (a,), command)
+        estimate = [
+            (f, rec.estimate[:, i, f : f + 1], scale) for f, scale in ((0, 1e3), (1, None), (2, None))
+        ]
+        _put_joint_fields(columns, orders, period, f"/axis_{a}/estimate", (a,), estimate)
+
+
+def _put_joint_fields(columns: dict, orders: dict, period: int, topic: str, names, targets) -> None:
+    """Of each tick, the message of ``topic`` the graph's readers took (:func:`_ticks_taken`, usable
+    in every field of ``targets``): each ``(field, target, scale)`` put by :func:`_put_rows`."""
+    fields = tuple(f for f, _, _ in targets)
+    ks, idx = _ticks_taken(columns.get(topic), orders.get(topic), period, names, fields)
+    for f, target, scale in targets if len(idx) else ():
+        lengths, rows = _joint_field(columns[topic], idx, f)
+        _put_rows(target, ks, rows, lengths, scale)
 
 
 def _fill_monitor(rec: Recording, columns: dict, orders: dict, period: int) -> None:

@@ -37,7 +37,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError, UnsupportedCompressionError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Footer, Header, Message, MessageIndex, Metadata, Schema, Statistics
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 __all__ = ["BagContents", "BagError", "mcap_file_of", "read_bag"]
 
@@ -165,18 +165,12 @@ _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 
 
 def _chunk_bytes(chunk: Chunk) -> bytes:
-    """The records of a chunk, decompressed (the compressions the ``mcap`` library reads)."""
-    if chunk.compression == "zstd":
-        import zstandard
-
-        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    if chunk.compression == "lz4":
-        import lz4.frame
-
-        return lz4.frame.decompress(chunk.data)
-    if chunk.compression:
+    """The records of a chunk, decompressed by the ``mcap`` library; a compression it does not know
+    is unreadable (the library would take such a chunk as uncompressed)."""
+    if chunk.compression not in ("", "zstd", "lz4"):
         raise UnsupportedCompressionError(chunk.compression)
-    return chunk.data
+    data, size = get_chunk_data_stream(chunk)
+    return data.read(size)
 
 
 def _chunk_records(chunk: Chunk) -> list:

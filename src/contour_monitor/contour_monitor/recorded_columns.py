@@ -371,16 +371,6 @@ class ObjectColumn:
 _COLUMNS = {JOINT_STATE: JointColumns, VECTOR3_STAMPED: VectorColumns, CLOCK: StampColumns}
 
 
-def _standard_definition(type_name: str) -> str | None:
-    try:
-        return full_message_definition(type_name)
-    except ValueError:
-        return None
-
-
-_DEFINITIONS: dict[str, str | None] = {}
-
-
 @dataclass(frozen=True)
 class Decoding:
     """How the payloads of one channel are read: here (``fast``, falling back to ``mcap_ros2`` for
@@ -407,22 +397,24 @@ def decoding_for(type_name: str, message_encoding: str, schema, factory: Decoder
         decoder = factory.decoder_for(message_encoding, schema)
     except Exception:  # noqa: BLE001 - a schema mcap_ros2 cannot parse makes its messages undecodable
         decoder = None
-    if type_name not in _DEFINITIONS:
-        _DEFINITIONS[type_name] = _standard_definition(type_name)
-    standard = _DEFINITIONS[type_name]
     fast = (
         type_name in _COLUMNS
         and message_encoding == "cdr"
         and schema is not None
         and schema.encoding == "ros2msg"
-        and standard is not None
-        and schema.data.decode("utf-8", "replace") == standard
+        and schema.data.decode("utf-8", "replace") == _standard_definition(type_name)
     )
     return Decoding(fast, decoder)
 
 
-def column_for(type_name: str, message_encoding: str, schema, factory: DecoderFactory):
-    """A new column for a topic of ``type_name``, its payloads read as its first channel's
-    (:func:`decoding_for`) unless :meth:`Columns.add` is given another channel's."""
-    decoding = decoding_for(type_name, message_encoding, schema, factory)
+def _standard_definition(type_name: str) -> str | None:
+    try:
+        return full_message_definition(type_name)  # cached
+    except ValueError:  # its interface files are not installed: no payload is read here
+        return None
+
+
+def column_for(type_name: str, decoding: Decoding):
+    """A new column for a topic of ``type_name``, its payloads read as ``decoding`` (its first
+    channel's, :func:`decoding_for`) unless :meth:`Columns.add` is given another channel's."""
     return _COLUMNS.get(type_name, ObjectColumn)(decoding)

@@ -24,14 +24,14 @@ from sensor_msgs.msg import JointState
 from contour_monitor.analysis import read_recording
 from contour_monitor.mcap_writer import Ros2McapWriter
 from contour_monitor.message_definitions import full_message_definition
-from contour_monitor.recorded_columns import CLOCK, JOINT_STATE, VECTOR3_STAMPED, column_for
+from contour_monitor.recorded_columns import CLOCK, JOINT_STATE, VECTOR3_STAMPED, column_for, decoding_for
 
 
 def _column(type_name: str):
     schema = Schema(
         id=1, name=type_name, encoding="ros2msg", data=full_message_definition(type_name).encode()
     )
-    column = column_for(type_name, "cdr", schema, DecoderFactory())
+    column = column_for(type_name, decoding_for(type_name, "cdr", schema, DecoderFactory()))
     reference = DecoderFactory().decoder_for("cdr", schema)
     return column, reference
 
@@ -174,7 +174,7 @@ def test_a_joint_state_under_another_definition_goes_to_mcap_ros2():
     """A schema text other than the standard one (here with a comment added) is not read by this module."""
     text = "# recorded by someone else\n" + full_message_definition(JOINT_STATE)
     schema = Schema(id=1, name=JOINT_STATE, encoding="ros2msg", data=text.encode())
-    column = column_for(JOINT_STATE, "cdr", schema, DecoderFactory())
+    column = column_for(JOINT_STATE, decoding_for(JOINT_STATE, "cdr", schema, DecoderFactory()))
     m = JointState(name=["x"], position=[1.5])
     column.add(0, 0, rclpy_serialization.serialize_message(m))
     assert column._layout is None  # never read here
