@@ -26,8 +26,10 @@ lose: test_recording_survives).
 from __future__ import annotations
 
 import os
+import re
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -51,6 +53,8 @@ STARTUP_DELAY_S = 0.5
 MID_RUN_TICK = 800
 #: Issue #9: `cnc run` exits non-zero within 2 s of any node's death.
 DETECTION_BOUND_S = 2.0
+#: Issue #9, wall clock: the plant disables the amplifiers within 20 ms of the servo's last command.
+AMPLIFIER_OFF_BOUND_MS = 20.0
 
 
 @pytest.mark.parametrize("moment", ["start-up", "mid-run", "mid-run-wall"])
@@ -87,6 +91,10 @@ def test_a_node_killed_is_named_within_2_s_and_nothing_recorded_is_lost(tmp_path
     assert f"{name} exited early with -9" in err, err
     assert detection_s <= DETECTION_BOUND_S, err
     assert wait_gone(domain) == [], "a process of the run is still running"
+    if moment == "mid-run-wall" and name == "servo_x":
+        silence_ms = _amplifiers_off_after_the_last_command_ms(err)
+        print(f"  the plant's amplifiers off {silence_ms} ms after servo_x's last command came")
+        assert silence_ms <= AMPLIFIER_OFF_BOUND_MS, err
     if moment == "start-up" and not record.exists():  # the recorder had not yet opened it
         assert f"no recording: the run ended before the recorder opened {record}" in err, err
         return
@@ -107,6 +115,24 @@ def test_a_node_killed_is_named_within_2_s_and_nothing_recorded_is_lost(tmp_path
         # What the recorder had not yet received when the graph was stopped is not in the bag: printed,
         # not asserted (an orderly interrupt drains it; a death does not wait for it).
         print(f"  recorded ticks 0..{n - 1}; the witness had seen tick {seen_tick} at the kill")
+
+
+def _amplifiers_off_after_the_last_command_ms(err: str) -> float:
+    """How long after servo x's last command (its arrival at the plant) the plant's amplifiers went off,
+    from the plant's log that the failed run kept: its command watchdog's fault, or, when the runner's
+    stop for the dead servo came first, the line of the stop (ticks and amplifiers end there)."""
+    logs = re.search(r"node logs kept in (\S+)\)", err)
+    assert logs, err
+    log = (Path(logs.group(1)) / "plant.log").read_text()
+    watchdog = re.search(r"FAULT at tick \d+: no command on /axis_x/command \(axis x\) for ([0-9.]+) ms", log)
+    stop = re.search(
+        r"amplifiers disabled at tick \d+ \(stop\): "
+        r"/axis_x/command \(axis x\) last for tick \d+, ([0-9.]+) ms",
+        log,
+    )
+    found = watchdog or stop
+    assert found, log
+    return float(found.group(1))
 
 
 def test_a_recording_path_refused_before_the_run_is_not_called_its_recording(tmp_path):

@@ -18,11 +18,14 @@ import contextlib
 import os
 import random
 import resource
+import select
 import shutil
 import signal
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -140,6 +143,12 @@ class GraphRunner:
     #: that, the background nodes are not niced at all. The 2 s exit after a node's death comes first:
     #: niced 19 through a failing stop, a node took 0.7-1.4 s to die beside a CPU hog.
     background_nice_undone = os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_NICE)[0] >= 20
+    #: Wall clock: the plant's and servos' SCHED_RR priority while the plant ticks, as LinuxCNC runs its
+    #: servo thread real-time, and the CPU time (soft, hard; µs) one of them may take without blocking
+    #: (RLIMIT_RTTIME: SIGXCPU, then SIGKILL). Each blocks every tick; the limit is for a loop that
+    #: would otherwise hold a core from everything else (this host does not throttle real-time tasks).
+    REALTIME_PRIORITY = 10
+    REALTIME_CPU_LIMIT_US = (1_000_000, 2_000_000)
     #: Seconds without a new tick, once started, after which the run is declared stalled.
     STALL_TIMEOUT_S = 30.0
     #: Seconds to wait, after the last tick, for the recorder to receive everything.
@@ -189,6 +198,7 @@ class GraphRunner:
         self.processes: list[NodeProcess] = []
         self.killed_in_teardown: list[str] = []  #: nodes a failing run's bounded stop had to SIGKILL
         self.recording_cut = False  #: ... the recorder among them, before it had closed its file
+        self.realtime: bool | None = None  #: wall clock: the plant and servos ran SCHED_RR
         self._recording: Path | None = None  #: the file the recorder writes (``record`` or the run's own)
         self._moments: dict[str, float] = {}
         self.cpu_us_per_tick: dict[str, float] = {}
@@ -215,6 +225,32 @@ class GraphRunner:
             if p.name in self.BACKGROUND:
                 p.renice(nice)
 
+    def _realtime(self, on: bool) -> None:
+        """Wall clock: the critical path (plant -> servos -> plant within one 1 ms period) real-time
+        (``on``) or back to the default policy. Measured side by side here, 12 runs of the circle each:
+        without it, 384-1 127 of the 3 200 ticks missed a command and an axis' commands stopped for up
+        to 20 ms (the command watchdog's limit); with it, 3-92 and at most 6.8 ms. Where it is refused
+        (no CAP_SYS_NICE, RLIMIT_RTPRIO 0) the run goes on without, and says so."""
+        if self.clock_mode != "wall":
+            return
+        critical = [p for p in self.processes if p.name in PLANT_PROCESSES or p.name.startswith("servo_")]
+        if not on:
+            for p in critical:
+                p.set_scheduling(os.SCHED_OTHER)
+            return
+        granted = [
+            p.set_scheduling(os.SCHED_RR, self.REALTIME_PRIORITY, self.REALTIME_CPU_LIMIT_US)
+            for p in critical
+        ]
+        self.realtime = bool(granted) and all(granted)
+        if not self.realtime:
+            print(
+                "cnc run: wall clock without real-time scheduling (SCHED_RR refused: it needs CAP_SYS_NICE "
+                "or RLIMIT_RTPRIO): the plant's deadlines and its command watchdog are at the mercy of the "
+                "host's load",
+                file=sys.stderr,
+            )
+
     def stop_all(self, failing: bool = False) -> None:
         """Stop every node. A good run: one at a time, SIGINT to the plant, then to each other node, then
         to the recorder (last, so that it drains what the others sent); then SIGTERM and SIGKILL for a
@@ -240,8 +276,12 @@ class GraphRunner:
         What the nodes owed was published by then; the names of the nodes killed so go into the run's
         error (:attr:`killed_in_teardown`, :attr:`recording_cut`).
         """
-        self._background_nice(0)  # their teardown is the run's end now (a lower value may be refused)
         plant = [p for p in self.processes if p.name == "plant"]
+        if failing:  # first of all: on the wall clock the ticks and the amplifiers end with it
+            for p in plant:
+                p.send_signal(signal.SIGINT)
+        self._background_nice(0)  # their teardown is the run's end now (a lower value may be refused)
+        self._realtime(False)
         recorder = [p for p in self.processes if p.name in RECORDING_PROCESSES]
         nodes = [p for p in self.processes if p not in plant and p not in recorder]
         if not failing:
@@ -398,8 +438,10 @@ class GraphRunner:
             self._start(COMPOSED, COMPOSED, ros, workdir)
         else:
             self._start_nodes(ros, workdir)
+        watcher.wake_on_exit([p.pid for p in self.processes])
         self._wait_for_recorder(watcher, [*publishers_before_the_plant(axes), *PLANT_PUBLISHED])
         self._background_nice(self.BACKGROUND_NICENESS)
+        self._realtime(True)
         self._activate_plant(watcher)
 
     def _start_nodes(self, ros: list[str], workdir: Path) -> None:
@@ -635,6 +677,7 @@ class GraphRunner:
         )
         if self.clock_mode == "wall":
             summary["tick_period"] = {k: _number(v) for k, v in diagnostics.items()}
+            summary["realtime_scheduling"] = bool(self.realtime)
         else:
             summary["recorder_waits"] = int(diagnostics.get("recorder_waits", 0))
         if self.record is not None:
@@ -823,6 +866,7 @@ class _ProgressWatcher(RunProgress):
         self.period_s = sample_period_s
         self.first_wall: float | None = None
         self.last_wall = 0.0
+        self._watch_thread: threading.Thread | None = None
         super().__init__(self.node)
 
     def _on_progress(self, data: bytes) -> None:
@@ -840,7 +884,36 @@ class _ProgressWatcher(RunProgress):
     def spin_once(self, timeout_s: float) -> None:
         self.executor.spin_once(timeout_sec=timeout_s)
 
+    def wake_on_exit(self, pids: Sequence[int]) -> None:
+        """Wake :meth:`spin_once` as soon as one of ``pids`` ends (a thread polls a pidfd of each), so
+        that the runner stops the plant within milliseconds of a node's death, not at its next message
+        or poll: on the wall clock the ticks and the amplifiers end with that stop."""
+        fds = []
+        for pid in pids:
+            with contextlib.suppress(OSError):  # already gone: the next check sees it
+                fds.append(os.pidfd_open(pid))
+        guard = self.node.create_guard_condition(lambda: None)
+        self._stop_watch = os.pipe()
+
+        def watch() -> None:
+            poller = select.poll()
+            for fd in (*fds, self._stop_watch[0]):
+                poller.register(fd, select.POLLIN)
+            ready = {fd for fd, _ in poller.poll()}
+            if self._stop_watch[0] not in ready:
+                guard.trigger()
+            for fd in fds:
+                os.close(fd)
+
+        self._watch_thread = threading.Thread(target=watch, name="cnc-run-exits", daemon=True)
+        self._watch_thread.start()
+
     def destroy(self) -> None:
+        if self._watch_thread is not None:  # ended before the guard condition goes
+            os.write(self._stop_watch[1], b"x")
+            self._watch_thread.join()
+            for fd in self._stop_watch:
+                os.close(fd)
         self.executor.shutdown()
         self.node.destroy_node()
 

@@ -115,7 +115,7 @@
     "autostart": true
     "wait_for_subscribers": 4
     "peer_timeout_s": 10.0
-    "command_watchdog_ms": 0.0
+    "command_watchdog_ms": 100.0
     "recorder_max_lag_ticks": 5000
     "startup_timeout_s": 0.0
     "initial_positions_m":

@@ -56,10 +56,10 @@ RUN_PARAMETERS: dict[str, dict[str, Field]] = {
         ),
         "command_watchdog_ms": Field(
             float,
-            "wall clock: fault, amplifiers off, when an axis' newest command is this much older than another "
-            "axis' (ms; 0: never, the default: on a loaded host 20 ms trips falsely)",
+            "wall clock: fault, amplifiers off, no later than this long after an axis' newest command came "
+            "(ms; 0: never)",
             **_TIMEOUT,
-            default=0.0,
+            default=100.0,
         ),
         "recorder_max_lag_ticks": Field(
             int,

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import resource
 import select
 import shutil
 import signal
@@ -146,6 +147,26 @@ class NodeProcess:
         """Give every thread of the process the nice value ``nice`` (Linux schedules threads: a
         process's value is its threads'); False when the process is gone or may not be given it (a
         lower value needs CAP_SYS_NICE)."""
+        return self._each_thread(lambda tid: os.setpriority(os.PRIO_PROCESS, tid, nice))
+
+    def set_scheduling(
+        self, policy: int, priority: int = 0, cpu_limit_us: tuple[int, int] | None = None
+    ) -> bool:
+        """Give every thread of the process the scheduling ``policy`` (``os.SCHED_RR``, ``os.SCHED_OTHER``)
+        at ``priority``; with ``cpu_limit_us`` first the process's RLIMIT_RTTIME (soft, hard: the CPU
+        time a real-time thread may run without blocking before SIGXCPU, then SIGKILL), the kernel's
+        guard against a real-time loop that never sleeps. False when the process is gone or may not be
+        given it (a real-time policy needs CAP_SYS_NICE or RLIMIT_RTPRIO)."""
+        if cpu_limit_us is not None and self.poll() is None:
+            try:
+                resource.prlimit(self.p.pid, resource.RLIMIT_RTTIME, cpu_limit_us)
+            except OSError:
+                return False
+        return self._each_thread(lambda tid: os.sched_setscheduler(tid, policy, os.sched_param(priority)))
+
+    def _each_thread(self, change: Callable[[int], None]) -> bool:
+        """``change(tid)`` for every thread of the running process; False when it is gone or a change
+        was refused."""
         if self.poll() is not None:  # reaped: its pid may be another process's by now
             return False
         try:
@@ -155,7 +176,7 @@ class NodeProcess:
         done = True
         for tid in threads:
             try:
-                os.setpriority(os.PRIO_PROCESS, int(tid), nice)
+                change(int(tid))
             except OSError:  # the thread ended meanwhile, or no permission
                 done = False
         return done
@@ -334,7 +355,8 @@ def stop_processes_within(
         ):
             group, group_at = pending.pop(0), now
             for proc in group:
-                proc.send_signal(signal.SIGINT)
+                if proc.signalled_at is None:  # a caller may have sent it already, as early as it could
+                    proc.send_signal(signal.SIGINT)
         alive = [p for g in groups for p in g if p.poll() is None]
         if not pending and all(now - killed_at.get(p, now) >= KILL_GRACE_S for p in alive):
             return list(killed_at)  # every process gone, or SIGKILLed and past hope

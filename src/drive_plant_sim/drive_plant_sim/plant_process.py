@@ -12,7 +12,6 @@ import sys
 import time
 from collections.abc import Sequence
 
-import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import TransitionCallbackReturn
 
@@ -76,35 +75,53 @@ def run_lockstep(node: PlantNode, loop: LockstepWaitSet | None = None) -> int:
             loop.dispatch(1.0)
 
 
-def run_wall_clock(node: PlantNode, start_poll_s: float = 0.02) -> int:
-    """A plain executor (wall-clock mode): the start gate polled every ``start_poll_s``, then a timer
-    of one sample period applies the newest commands (a silent servo: hold, amplifiers off); returns the
-    exit code."""
-    book = node.book
+def run_wall_clock(node: PlantNode, start_poll_s: float = 0.02, loop: LockstepWaitSet | None = None) -> int:
+    """Wall-clock mode: the start gate polled every ``start_poll_s``, then one tick per sample period on
+    a fixed grid of the monotonic clock, each applying the newest commands (a silent servo: hold; the
+    watchdog: amplifiers off); returns the exit code.
 
-    def on_tick() -> None:
-        if book.finished or node.fault:
-            tick_timer.cancel()
-        elif not book.on_timer(time.perf_counter_ns()):
-            node.publish_tick()  # tick 0
-        elif reason := book.overdue():
-            node.set_fault(reason)
-        else:
-            node.advance()
+    The waits between ticks are the lockstep loop's one reused wait set (the commands taken as they
+    come, services and parameters answered), not an executor's timer: ``rclpy.spin_once`` over a 1 kHz
+    timer cost the plant 0.88 ms of CPU a tick here, nearly a core, and with the servos, monitor and
+    recorder the two cores were full, so that 2 276 of the circle's 3 200 ticks missed their command.
+    A tick that comes late runs at once; the periods it overran are skipped, as an rcl timer skips them.
+    """
+    book, period_ns = node.book, round(node.sample_period_s * 1e9)
+    if loop is None:
+        loop = LockstepWaitSet(node, [*node.command_subs, node.progress_sub])
+    with loop:
+        loop.spin_until(lambda: node.ready_to_start() or node.fault is not None, None, poll_s=start_poll_s)
+        if node.fault:
+            return EXIT_FAULT
+        node.start()
+        due_ns = time.perf_counter_ns()
+        while not book.finished and node.fault is None:
+            now_ns = time.perf_counter_ns()
+            if now_ns < due_ns:
+                loop.dispatch((due_ns - now_ns) * 1e-9)
+                continue
+            due_ns += period_ns * (1 + (now_ns - due_ns) // period_ns)
+            if not book.on_timer(now_ns):
+                node.publish_tick()  # tick 0
+            elif reason := book.overdue():
+                node.set_fault(reason)
+            else:
+                node.advance()
+        if node.fault:
+            loop.dispatch(0.2)  # the fault's /diagnostics get the time to go out
+            return EXIT_FAULT
+        while True:  # run over: idle (services and parameters still answered) until shut down
+            loop.dispatch(1.0)
 
-    def poll_start() -> None:
-        if node.fault or node.ready_to_start():
-            start_timer.cancel()
-            if not node.fault:
-                node.start()
-                tick_timer.reset()
 
-    tick_timer = node.create_timer(node.sample_period_s, on_tick, autostart=False)
-    start_timer = node.create_timer(start_poll_s, poll_start)
-    while rclpy.ok() and not node.fault:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    time.sleep(0.2 * bool(node.fault))  # the fault's /diagnostics get the time to go out
-    return EXIT_FAULT if node.fault else 0
+def _stopped_on_the_wall_clock(node: PlantNode) -> None:
+    """A signal mid-run on the wall clock: the ticks end at this one, the amplifiers go off, and the log
+    says how long each axis' commands had been silent (a runner that stops the graph for a dead servo
+    can come before the command watchdog)."""
+    if node.fault is None and node.machine.plant is not None and node.machine.enable.amplifiers_enabled:
+        node.machine.shutdown()
+        ages = node.book.command_ages(time.perf_counter_ns())
+        node.get_logger().warn(f"amplifiers disabled at tick {node.book.tick} (stop): {ages}")
 
 
 @node_main
@@ -124,6 +141,7 @@ def main(args: Sequence[str] | None = None) -> int:
         code = 2
     finally:
         if node is not None and node.clock_mode == "wall" and node.book.started and not node.book.finished:
+            _stopped_on_the_wall_clock(node)
             node.report_wall(time.perf_counter() - node.run_started_s)
         end_node_process(node)
     return code

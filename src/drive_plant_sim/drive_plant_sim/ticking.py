@@ -360,28 +360,40 @@ class WallClockTicks(_TickBook):
         The plant's axes.
     ticks : int
         Ticks to run (0: until shut down).
-    watchdog_ticks : int, optional
-        An axis whose newest command is this many ticks older than another axis' newest is silent:
-        :meth:`overdue` names it (0: never). Counted against the other servos, not the wall timer: on a
-        loaded host every servo stalls now and then for longer than 20 ms at once (seen at start-up,
-        both servos 20 ticks behind at tick 69, while they take the burst of lookahead references), a
-        load the plant cannot tell from a death; one servo behind the others is dead or hung. So a
-        one-axis machine has no such watchdog, and a servo that dies before its first command (which
-        arms it) is left to the runner, which sees its process exit. It is checked as each newer
-        command comes, not at the timer: late commands that come in a burst (a loaded host) trip it at
-        the one that is ``watchdog_ticks`` ahead of the silent axis, not at whichever came last.
+    watchdog_ns : int, optional
+        The command watchdog (0: never): the amplifiers go off no later than this long after an axis'
+        newest command came, i.e. at the first timer tick from which one more period without a newer
+        one would exceed it (:meth:`overdue`). Measured on the monotonic clock from the command's
+        arrival, against the plant's own ticks, not against the other servos: a servo that is dead, or
+        stalled that long, leaves its amplifier on a stale command either way. Armed for each axis by
+        its first command (a servo that dies before it is the runner's to see: its process exits).
+    period_ns : int, optional
+        The sample period (ns).
+    clock_ns : Callable[[], int], optional
+        The monotonic clock (ns) each command's arrival is read from; the timer ticks pass their own.
     """
 
-    def __init__(self, axes: Sequence[str], ticks: int, watchdog_ticks: int = 0) -> None:
+    def __init__(
+        self,
+        axes: Sequence[str],
+        ticks: int,
+        watchdog_ns: int = 0,
+        period_ns: int = 1_000_000,
+        clock_ns: Callable[[], int] = time.perf_counter_ns,
+    ) -> None:
         super().__init__(axes, ticks)
-        self.watchdog_ticks = watchdog_ticks
+        self.watchdog_ns = watchdog_ns
+        self.period_ns = period_ns
+        self._clock_ns = clock_ns
         self.deadline_misses = 0
         self.misses_by_axis = dict.fromkeys(self.axes, 0)
         self._held = dict.fromkeys(self.axes, 0.0)
         self._newest_tick = dict.fromkeys(self.axes, -1)
+        self._newest_at_ns: dict[str, int | None] = dict.fromkeys(self.axes, None)
+        self.longest_silence_ns = dict.fromkeys(self.axes, 0)  #: at a timer tick, since the newest command
         self._periods_ns: list[int] = []
         self._last_ns: int | None = None
-        self._silent: str | None = None  #: the watchdog's reason, from the command that tripped it
+        self._silent: str | None = None  #: the watchdog's reason, from the timer tick that tripped it
 
     def start(self) -> None:
         """The wall timer runs from now on; its first tick publishes tick 0."""
@@ -399,29 +411,39 @@ class WallClockTicks(_TickBook):
         if tick > self._newest_tick[axis]:
             self._newest_tick[axis] = tick
             self._held[axis] = command_v
-            self._watch(axis, tick)
+            self._newest_at_ns[axis] = self._clock_ns()
         return None
 
-    def _watch(self, axis: str, tick: int) -> None:
-        """The watchdog on a newer command of ``axis``: an axis whose newest command is ``watchdog_ticks``
-        older is silent. Only a newer command can make another axis that far behind, so this is the
-        one place to look."""
-        if self.watchdog_ticks <= 0 or self._silent is not None:
-            return
-        behind = tick - self.watchdog_ticks
-        silent = [a for a in self.axes if 0 <= self._newest_tick[a] <= behind]
-        if silent:
-            last = ", ".join(f"{_command_topic(a)} last for tick {self._newest_tick[a]}" for a in silent)
-            self._silent = (
-                f"no command within {self.watchdog_ticks} ticks of the wall clock at tick {self.tick}: "
-                f"{last}; {_command_topic(axis)} for tick {tick}"
-            )
+    def _watch(self, now_ns: int) -> None:
+        """The watchdog at a timer tick: an axis silent so long that the next period would pass the
+        limit is named, with how long it was silent and the tick of its last command."""
+        for a in self.axes:
+            at = self._newest_at_ns[a]
+            if at is None:
+                continue
+            silence = now_ns - at
+            self.longest_silence_ns[a] = max(self.longest_silence_ns[a], silence)
+            if self.watchdog_ns > 0 and self._silent is None and silence + self.period_ns > self.watchdog_ns:
+                self._silent = (
+                    f"no command on {_command_topic(a)} for {silence * 1e-6:.1f} ms at tick {self.tick} "
+                    f"(command_watchdog_ms = {self.watchdog_ns * 1e-6:g}): its last was for tick "
+                    f"{self._newest_tick[a]}"
+                )
+
+    def command_ages(self, now_ns: int) -> str:
+        """Each axis' newest command and how long ago (at ``now_ns``) it came, for the log of a stop."""
+        ages = []
+        for a in self.axes:
+            at = self._newest_at_ns[a]
+            since = "none yet" if at is None else f"{(now_ns - at) * 1e-6:.1f} ms before"
+            ages.append(f"{_command_topic(a)} last for tick {self._newest_tick[a]}, {since}")
+        return "; ".join(ages)
 
     def note_rejected(self, axis: str, tick: int | None, reason: str) -> None:
         """Nothing to do: the newest good command stays held (a deadline miss if none came)."""
 
     def overdue(self) -> str | None:
-        """The watchdog: why the run must stop (an axis silent for ``watchdog_ticks``), or None."""
+        """The watchdog: why the run must stop (an axis silent for about ``watchdog_ns``), or None."""
         return None if self.finished else self._silent
 
     def due(self) -> bool:
@@ -435,6 +457,7 @@ class WallClockTicks(_TickBook):
             return False
         self._periods_ns.append(now_ns - self._last_ns)
         self._last_ns = now_ns
+        self._watch(now_ns)
         missed = [a for a in self.axes if self._newest_tick[a] != self.tick]
         if missed:
             self.deadline_misses += 1
@@ -468,6 +491,8 @@ class WallClockTicks(_TickBook):
         }
         for a, n in self.misses_by_axis.items():
             stats[f"deadline_misses_{a}"] = float(n)
+        for a, ns in self.longest_silence_ns.items():
+            stats[f"longest_silence_ms_{a}"] = ns * 1e-6
         periods_ms = np.asarray(self._periods_ns, dtype=float) * 1e-6
         if periods_ms.size:
             for name, q in (("p50_ms", 50.0), ("p99_ms", 99.0), ("p99.9_ms", 99.9)):
@@ -482,8 +507,8 @@ def tick_book(
     """The bookkeeping of ``clock_mode`` (``lockstep`` or ``wall``) for the plant's run parameters
     ``run`` (``ticks``; ``peer_timeout_s`` in lockstep, ``command_watchdog_ms`` on the wall clock)."""
     if clock_mode == "wall":
-        watchdog_ticks = round(run["command_watchdog_ms"] * 1e-3 / sample_period_s)
-        return WallClockTicks(axes, run["ticks"], watchdog_ticks)
+        period_ns = round(sample_period_s * 1e9)
+        return WallClockTicks(axes, run["ticks"], round(run["command_watchdog_ms"] * 1e6), period_ns)
     if clock_mode == "lockstep":
         return LockstepTicks(axes, run["ticks"], run["peer_timeout_s"])
     raise ValueError(f"clock_mode must be lockstep or wall, got {clock_mode!r}")

@@ -517,8 +517,9 @@ def test_lifecycle_configure_activate_deactivate_with_the_standard_services(ros)
 
 def test_wall_clock_watchdog_disables_the_amplifiers_within_20_ms_of_a_silent_servo(ros):
     """Wall clock, command_watchdog_ms 20: the servo of x falls silent after its command of tick 300
-    while y's go on; the plant faults naming x at y's command 20 ticks (20 ms of the 1 kHz wall clock)
-    after x's last, amplifiers off from the timer tick that received it, and exits 3."""
+    while y's go on; the plant faults naming x once x has been silent long enough that one more period
+    would pass 20 ms (measured by the plant from the arrival of x's last command), amplifiers off at
+    that tick, and exits 3."""
     silent_after = 300
     args = _plant_args(ticks=0, clock_mode="wall", command_watchdog_ms=20.0, peer_timeout_s=60.0)
     proc, ctx = ros(48, args)
@@ -546,14 +547,17 @@ def test_wall_clock_watchdog_disables_the_amplifiers_within_20_ms_of_a_silent_se
     executor = _executor(node, ctx)
     assert spin_until(executor, lambda: bool(faults) and bool(amplifiers), START_TIMEOUT_S), proc.stop()[1]
     fault = faults[0]
-    assert "/axis_x/command (axis x) last for tick" in fault["message"], fault
-    last_x = int(re.search(r"axis x\) last for tick (\d+)", fault["message"]).group(1))
-    assert last_x <= silent_after
-    # Tripped by y's command 20 ticks after x's last (the watchdog compares the servos, not the timer),
-    # whenever it came: this Python driver answers a few ticks late, more on a loaded host, at times
-    # several commands at once; the fault's tick is the plant's when it came, no earlier than its stamp.
-    y_at = int(re.search(r"\(axis y\) for tick (\d+)$", fault["message"]).group(1))
-    assert y_at == last_x + 20 and int(fault["tick"]) >= y_at, fault
+    found = re.fullmatch(
+        r"no command on /axis_x/command \(axis x\) for ([0-9.]+) ms at tick (\d+) "
+        r"\(command_watchdog_ms = 20\): its last was for tick (\d+)",
+        fault["message"],
+    )
+    assert found, fault
+    silence_ms, at, last_x = float(found.group(1)), int(found.group(2)), int(found.group(3))
+    # Never before 19 ms (one period short of the limit); at most 20 when the plant's timer tick came on
+    # time, a little more when this host made it late (the plant is not real-time here).
+    assert last_x <= silent_after and silence_ms > 19.0, fault
+    assert at - last_x >= 19 and int(fault["tick"]) == at, fault
     off = int(re.fullmatch(r"amplifiers disabled at tick (\d+) \(fault\)", amplifiers[0]).group(1))
-    assert off == int(fault["tick"])
+    assert off == at
     assert proc.p.wait(timeout=30) == 3

@@ -166,14 +166,20 @@ def test_wall_clock_applies_the_newest_command_and_counts_late_ones():
 
 def test_statistics_before_any_period_hold_no_percentiles():
     stats = WallClockTicks(("x",), ticks=0).statistics()
-    assert stats == {"ticks": 0.0, "commands_received": 0.0, "deadline_misses": 0.0, "deadline_misses_x": 0.0}
+    assert stats == {
+        "ticks": 0.0,
+        "commands_received": 0.0,
+        "deadline_misses": 0.0,
+        "deadline_misses_x": 0.0,
+        "longest_silence_ms_x": 0.0,
+    }
 
 
 def test_tick_book_by_clock_mode():
     run = {"ticks": 5, "peer_timeout_s": 1.0, "command_watchdog_ms": 20.0}
     assert isinstance(tick_book("lockstep", ("x",), run, 1e-3), LockstepTicks)
     wall = tick_book("wall", ("x",), run, 1e-3)
-    assert isinstance(wall, WallClockTicks) and wall.watchdog_ticks == 20  # 20 ms at Ts = 1 ms
+    assert isinstance(wall, WallClockTicks) and (wall.watchdog_ns, wall.period_ns) == (20_000_000, 1_000_000)
     with pytest.raises(ValueError, match="clock_mode"):
         tick_book("fast", ("x",), run, 1e-3)
 
@@ -226,58 +232,88 @@ def test_the_wall_clock_refuses_a_command_from_the_future():
     assert book.advance() == {"x": 1.0}
 
 
-def test_the_wall_clock_watchdog_names_an_axis_silent_for_its_ticks():
-    book = WallClockTicks(("x", "y"), ticks=0, watchdog_ticks=20)
+class FakeClockNs:
+    """A monotonic clock in ns, moved by hand: when each command arrives."""
+
+    def __init__(self) -> None:
+        self.now_ns = 0
+
+    def __call__(self) -> int:
+        return self.now_ns
+
+
+def _watched_book(watchdog_ms: float, axes=("x", "y")) -> tuple[WallClockTicks, FakeClockNs]:
+    clock = FakeClockNs()
+    book = WallClockTicks(axes, ticks=0, watchdog_ns=round(watchdog_ms * 1e6), clock_ns=clock)
     book.start()
     book.on_timer(0)  # tick 0 goes out
-    for k in range(30):
-        book.offer("y", k, 0.0)  # y answers every tick, x only up to tick 4
-        if k <= 4:
-            book.offer("x", k, 0.0)
-        book.on_timer((k + 1) * 1_000_000)
+    return book, clock
+
+
+def _tick(
+    book: WallClockTicks, clock: FakeClockNs, k: int, answering: str, lateness_ns: int = 300_000
+) -> str | None:
+    """Tick k on time (k ms): the axes in ``answering`` send u(k) ``lateness_ns`` after its feedback;
+    the timer of tick k + 1 then runs; the watchdog's reason, or None (and the plant advances)."""
+    for a in answering:
+        clock.now_ns = k * 1_000_000 + lateness_ns
+        assert book.offer(a, k, 0.0) is None
+    reason = None
+    if book.on_timer((k + 1) * 1_000_000):
         reason = book.overdue()
+        if reason is None:
+            book.advance()
+    return reason
+
+
+def test_the_wall_clock_watchdog_disables_no_later_than_its_limit_after_the_last_command():
+    """20 ms at 1 kHz: x's last command comes 0.3 ms into tick 4 (4.3 ms); at the timer that ends tick
+    23 (24 ms) it has been silent 19.7 ms and one more period would make 20.7: the trip, at most 20 ms
+    after the command. One period earlier (18.7 ms) it does not trip."""
+    book, clock = _watched_book(20.0)
+    reason = None
+    for k in range(40):
+        reason = _tick(book, clock, k, "xy" if k <= 4 else "y")
         if reason is not None:
             break
-        book.advance()
-    # x's newest command is of tick 4: silent 20 ticks (20 ms at 1 kHz) later, at tick 24.
-    assert book.tick == 24 and reason.endswith(
-        "/axis_x/command (axis x) last for tick 4; /axis_y/command (axis y) for tick 24"
+    assert book.tick == 23, reason
+    assert reason == (
+        "no command on /axis_x/command (axis x) for 19.7 ms at tick 23 (command_watchdog_ms = 20): "
+        "its last was for tick 4"
     )
-    assert WallClockTicks(("x",), ticks=0).overdue() is None  # 0: never
+    assert book.longest_silence_ns["x"] == 19_700_000 and book.longest_silence_ns["y"] == 700_000
+    never, clock = _watched_book(0.0, ("x",))  # 0: never
+    for k in range(100):
+        assert _tick(never, clock, k, "x" if k == 0 else "") is None
 
 
-def test_the_wall_clock_watchdog_trips_at_the_command_that_crosses_in_a_burst():
-    """x falls silent after tick 4; y's commands of ticks 5-30 come late and all at once (a loaded host):
-    the trip is y's of tick 24, 20 ticks after x's last, not the burst's last (of tick 30)."""
-    book = WallClockTicks(("x", "y"), ticks=0, watchdog_ticks=20)
-    book.start()
-    book.on_timer(0)
-    for k in range(31):
-        if k <= 4:
-            book.offer("x", k, 0.0)
-            book.offer("y", k, 0.0)
-        book.on_timer((k + 1) * 1_000_000)
-        assert book.overdue() is None  # every servo late at once: no trip
-        book.advance()
-    for k in range(5, 31):
-        book.offer("y", k, 0.0)
-    assert book.overdue().endswith("last for tick 4; /axis_y/command (axis y) for tick 24")
-
-
-def test_the_wall_clock_watchdog_does_not_trip_when_every_servo_stalls_at_once():
-    book = WallClockTicks(("x", "y"), ticks=0, watchdog_ticks=20)
-    book.start()
-    book.on_timer(0)
+def test_the_wall_clock_watchdog_trips_when_every_servo_stalls_that_long():
+    """Measured against the plant's own ticks: two servos silent at once are no less silent (the
+    amplifiers hold a stale command either way); a stall one period shorter does not trip."""
+    book, clock = _watched_book(20.0)
     for k in range(5):
-        book.offer("x", k, 0.0)
-        book.offer("y", k, 0.0)
-        book.on_timer((k + 1) * 1_000_000)
-        book.advance()
-    for k in range(5, 60):  # a host stall: neither servo answers for 55 ticks (deadline misses)
-        book.on_timer((k + 1) * 1_000_000)
-        assert book.overdue() is None
-        book.advance()
-    assert book.deadline_misses == 55
+        assert _tick(book, clock, k, "xy") is None
+    for k in range(5, 23):  # silent up to the timer of tick 23: 18.7 ms
+        assert _tick(book, clock, k, "") is None
+    assert _tick(book, clock, 23, "xy") is None  # both answer again in time
+    assert book.longest_silence_ns == {"x": 18_700_000, "y": 18_700_000}
+    for k in range(24, 60):
+        if (reason := _tick(book, clock, k, "")) is not None:
+            break
+    assert book.tick == 42 and "(axis x) for 19.7 ms at tick 42" in reason
+    assert book.deadline_misses == 18 + 19
+
+
+def test_the_wall_clock_stop_names_how_long_each_axis_was_silent():
+    book, clock = _watched_book(0.0)
+    _tick(book, clock, 0, "xy")
+    _tick(book, clock, 1, "y")
+    assert book.command_ages(2_500_000) == (
+        "/axis_x/command (axis x) last for tick 0, 2.2 ms before; "
+        "/axis_y/command (axis y) last for tick 1, 1.2 ms before"
+    )
+    fresh, _ = _watched_book(0.0, ("x",))
+    assert fresh.command_ages(0) == "/axis_x/command (axis x) last for tick -1, none yet"
 
 
 TOPICS = ("/drive/feedback", "/axis_x/command", "/monitor/contour_error")
