@@ -27,26 +27,34 @@ FROZEN_FROM = 1500  # mid-circle (the motion runs from tick 880 to 2299)
 ERROR_LEVEL = 2  # diagnostic_msgs/DiagnosticStatus.ERROR
 
 
-@pytest.mark.parametrize("compose", [False, True], ids=["process-per-node", "composed"])
-def test_frozen_feedback_trips_the_graph_as_the_engine(tmp_path, compose):
-    config = load_config()
-    domain = 109 if compose else 107
+def _frozen_graph_run(path: str, frozen_from: int, record, domain: int, compose: bool = False) -> dict:
+    """`cnc run`'s summary of ``path`` with every sensor frozen from tick ``frozen_from``, recorded;
+    no process of it left."""
     runner = GraphRunner(
-        config,
-        "circle",
+        load_config(),
+        path,
         STRATEGY,
-        record=tmp_path / "trip.mcap",
+        record=record,
         progress=False,
         domain_id=domain,
-        feedback_frozen_from_tick=FROZEN_FROM,
+        feedback_frozen_from_tick=frozen_from,
         compose=compose,
     )
     try:
         summary = runner.run().summary
     finally:
         runner.stop_all()
-    assert summary["composed"] is compose
     assert wait_gone(domain) == []
+    return summary
+
+
+@pytest.mark.parametrize("compose", [False, True], ids=["process-per-node", "composed"])
+def test_frozen_feedback_trips_the_graph_as_the_engine(tmp_path, compose):
+    config = load_config()
+    summary = _frozen_graph_run(
+        "circle", FROZEN_FROM, tmp_path / "trip.mcap", 109 if compose else 107, compose
+    )
+    assert summary["composed"] is compose
     engine = Engine(config, "circle", STRATEGY)
     engine.plant.feedback_frozen_from_tick = FROZEN_FROM
     expected = engine.run()
@@ -78,3 +86,39 @@ def test_cnc_run_with_a_1_ma_amplifier_exits_1_naming_the_trip():
     assert err.strip().splitlines()[-1].startswith("cnc run: following error on axis x at tick ")
     assert '"fault": {"axis": "x"' in out
     assert wait_gone(domain) == []
+
+
+#: 12 s of motion at 10 mm/s, longer than the interpolator's 10 s lookahead: a trip early in it leaves
+#: ticks of the program that the interpolator has not sent when the plant tells it of the trip.
+LONG_PROGRAM = "G21 G90\nG1 X50 Y0 F600\nG1 X50 Y10\nG1 X0 Y10\nG1 X0 Y0\n"
+LONG_FROZEN_FROM = 1000
+
+
+def test_a_trip_aborts_the_interpolators_program_in_the_graph_as_in_the_engine(tmp_path):
+    """The plant tells the interpolator of the trip's amplifier-off as it tells the servos: the ticks
+    it had not yet sent hold the reference of the trip's tick at rest, from the one after the lookahead
+    of that tick's clock; the recorded reference, every metric and the trip equal the engine's, which
+    holds its reference the same way (cnc_bringup.engine.reference_after_abort)."""
+    program = tmp_path / "long.ngc"
+    program.write_text(LONG_PROGRAM)
+    config = load_config()
+    summary = _frozen_graph_run(str(program), LONG_FROZEN_FROM, tmp_path / "abort.mcap", 110)
+    engine = Engine(config, str(program), STRATEGY)
+    engine.plant.feedback_frozen_from_tick = LONG_FROZEN_FROM
+    expected = engine.run()
+    fault = summary["fault"]
+    assert fault == expected.fault and fault["tick"] > LONG_FROZEN_FROM
+    rec = read_recording(tmp_path / "abort.mcap", config.sample_period_s)
+    differ = np.flatnonzero((rec.reference_mm != expected.record.reference_mm).any(axis=1))
+    assert differ.size == 0, (differ[:5], differ.size, len(rec.reference_mm))
+    for key, value in expected.summary().items():
+        assert summary[key] == value, key
+    program_mm = (np.asarray(engine.interpolator.position_mm) * 1e-3) * 1e3
+    k = fault["tick"]
+    first_held = k + 10_000 + 1  # the interpolator's default lookahead ahead of the trip's clock
+    assert first_held < len(program_mm) - 500, "the program must outlast the lookahead after the trip"
+    np.testing.assert_array_equal(rec.reference_mm[:first_held], program_mm[:first_held])
+    assert np.all(rec.reference_mm[first_held:] == program_mm[k])
+    assert not np.all(program_mm[first_held:] == program_mm[k])  # the program itself moves on
+    np.testing.assert_array_equal(rec.reference_mm, expected.record.reference_mm)
+    np.testing.assert_array_equal(rec.true_position_mm, expected.record.true_position_mm)

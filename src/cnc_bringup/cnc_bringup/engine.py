@@ -21,11 +21,13 @@ from axis_servo.build import axis_controller, design_for_axis
 from axis_servo.design import ServoDesign
 from axis_servo.following_error import trip_report
 from cnc_core.config import MachineConfig
+from cnc_core.parameters import RUN_PARAMETERS
 from cnc_core.plan import ProgramPlan
 from cnc_core.strategy import ControlStrategy
 from cnc_interpolator.build import build_interpolator
 from cnc_interpolator.gcode import GCodeProgram
 from cnc_interpolator.interpolator import Interpolator
+from cnc_interpolator.lookahead import held_from_tick
 from cnc_interpolator.toolpath import Toolpath
 from contour_monitor.analysis import errors_and_metrics
 from contour_monitor.ballbar import ballbar_report
@@ -372,7 +374,7 @@ class Engine:
         # m -> mm element by element as the graph's readers convert (numpy's product is the IEEE one).
         return self.setup.evaluate(
             time_s,
-            refs,
+            reference_after_abort(refs, fault),
             data[:, :, 0] * 1e3,
             data[:, :, 1],
             data[:, :, 2] * 1e3,
@@ -392,3 +394,20 @@ class Engine:
             if trip is not None:
                 return trip_report(a, k, trip)
         return None
+
+
+def reference_after_abort(refs: np.ndarray, fault: dict | None) -> np.ndarray:
+    """The reference (ticks × axes, mm) as the interpolator node publishes it: after a trip at tick k
+    the plant tells it the amplifiers are off, and it abandons its program, the reference of tick k
+    held from the first tick it had not yet published (:func:`cnc_interpolator.lookahead.held_from_tick`
+    with the node's lookahead); ``refs`` itself without a trip or when every tick was out already."""
+    if fault is None:
+        return refs
+    run = RUN_PARAMETERS["interpolator"]
+    k = int(fault["tick"])
+    start = held_from_tick(k, len(refs), run["lookahead_ticks"].default, run["hold_lookahead_ticks"].default)
+    if start >= len(refs):
+        return refs
+    held = refs.copy()
+    held[start:] = refs[k]
+    return held

@@ -128,6 +128,8 @@ def _write_reference(out: _Messages, engine: Engine, result: RunResult, period: 
     out.unstamped("/cnc/program_info", _serialized(String(data=json.dumps(stream.info()))))
     axes = engine.axes  # the path's, as the interpolator node's reference: z too on a machine with z
     encoder = JointStateEncoder(axes, len(axes), len(axes), 0)
+    # The interpolator is told of a trip's amplifier-off once the references due at its clock are out.
+    abort_at = None if result.fault is None else int(result.fault["tick"])
     for clock_tick in range(-1, result.ticks + 1):
         for k in stream.due(clock_tick):
             position, velocity = stream.program.reference(k)
@@ -136,6 +138,8 @@ def _write_reference(out: _Messages, engine: Engine, result: RunResult, period: 
                 k * period,
                 encoder.encode(*tick_to_stamp(k, period), position, velocity, ()),
             )
+        if clock_tick == abort_at:
+            stream.abort(clock_tick)
     return stream
 
 

@@ -42,16 +42,16 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 
 from cnc_core.plan import path_axes
 from cnc_core.timebase import period_ns, stamp_to_tick, tick_to_stamp
 from cnc_interpolator.build import build_interpolator, load_program
 from cnc_interpolator.gcode import GCodeError
 from cnc_interpolator.lookahead import Program, ReferenceStream
-from cnc_ros.contract import serialized_reader, topic
+from cnc_ros.contract import INTERPOLATOR_AMPLIFIERS_SERVICE, serialized_reader, topic
 from cnc_ros.parameters import ParameterError, accept_updates, declare_node_parameters
-from cnc_ros.polled_spin import run_polled_node
+from cnc_ros.polled_spin import run_polled_node, take_queued
 from cnc_ros.process import init_node_process, node_main
 from cnc_ros.wire import JointStateEncoder, WireFormatError, decode_clock
 
@@ -94,8 +94,10 @@ class InterpolatorNode(Node):
         # Only the newest /clock matters here: depth 1 spares this node the takes of every tick. Reliable
         # all the same, so that the last clock of a run (its end) always arrives: the references this
         # node then sends must not depend on timing, or two runs of one seed would record different ones.
-        serialized_reader(self, Clock, CLOCK, self._on_clock, depth=1)
+        self._clock_sub = serialized_reader(self, Clock, CLOCK, self._on_clock, depth=1)
+        self._clock_tick = -1  #: the newest /clock seen (-1: none yet)
         self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(SetBool, INTERPOLATOR_AMPLIFIERS_SERVICE, self._on_amplifiers)
         self.create_service(Trigger, "~/load", self._on_load)
         # An executor timer, not a check in the polled loop: it costs the loop nothing.
         self._waiting = self.create_timer(WAITING_LOG_PERIOD_S, self._log_waiting)
@@ -138,7 +140,23 @@ class InterpolatorNode(Node):
         if self._waiting is not None:  # the first clock: the plant is there
             self.destroy_timer(self._waiting)
             self._waiting = None
-        self._publish(self.stream.due(stamp_to_tick(sec, nanosec, self._period_ns)))
+        self._clock_tick = stamp_to_tick(sec, nanosec, self._period_ns)
+        self._publish(self.stream.due(self._clock_tick))
+
+    def _on_amplifiers(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """The plant, between two ticks: the amplifiers went off (or on) at the tick of its newest /clock.
+        That clock went out before this call, from the same plant, and is taken first (the lockstep plant
+        publishes the next one only once this is answered), so that the ticks due at it are out before
+        the program is abandoned: which ticks hold is the same in every run (module docstring)."""
+        take_queued(self._clock_sub)
+        if request.data:
+            held = self.stream.program.aborted_at is not None
+            response.message = "amplifiers on" + (": the aborted program stays held" if held else "")
+        else:
+            response.message = self.stream.abort(self._clock_tick)
+            self.get_logger().warn(response.message)
+        response.success = True
+        return response
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = self.stream.start()

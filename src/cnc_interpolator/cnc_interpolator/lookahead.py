@@ -11,6 +11,14 @@ only hold a point at rest (before the start, past the end) only ``min(hold_looka
 lookahead_ticks)`` ahead (:func:`last_tick_allowed`). Each tick goes out exactly once, in order: a
 program starts, and a newly loaded one is placed, at the first tick not yet published, so that the
 references already sent are never rewritten.
+
+Abort. When the amplifiers go off at tick ``k`` (an e-stop, a following-error trip, a plant fault: the
+plant tells the interpolator then, as it tells the servos), :meth:`ReferenceStream.abort` abandons the
+program: every tick not yet published holds the reference of tick ``k`` at rest, from the tick after
+those due at clock ``k`` on (:func:`held_from_tick`), for the rest of the run. What went out before
+cannot be recalled; the servos ignore every reference from the amplifiers' off on, and hold their axes
+where they stopped for the rest of the run (``axis_servo.controller``). The program does not resume
+when the amplifiers come on again.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ from typing import Any
 
 from cnc_interpolator.interpolator import Interpolator
 
-__all__ = ["Program", "ReferenceStream", "last_tick_allowed"]
+__all__ = ["Program", "ReferenceStream", "held_from_tick", "last_tick_allowed"]
 
 
 def last_tick_allowed(
@@ -37,6 +45,17 @@ def last_tick_allowed(
     if end_tick is None:  # not started: the start point is held
         return near
     return min(clock_tick + lookahead_ticks, max(near, end_tick - 1))
+
+
+def held_from_tick(
+    abort_tick: int, end_tick: int, lookahead_ticks: int, hold_lookahead_ticks: int, next_tick: int = 0
+) -> int:
+    """The first tick an abort at clock ``abort_tick`` holds: the first not yet published once the ticks
+    due at that clock went out (``next_tick``: the first not published before it). The engine's
+    emulation of :meth:`ReferenceStream.abort` for a program started at tick 0 that ends at
+    ``end_tick``."""
+    hold = min(lookahead_ticks, hold_lookahead_ticks)
+    return max(next_tick, last_tick_allowed(abort_tick, end_tick, lookahead_ticks, hold) + 1)
 
 
 class Program:
@@ -60,6 +79,11 @@ class Program:
         self.motion_ticks = (interpolator.motion_start_tick, interpolator.motion_end_tick)
         self.start_tick: int | None = None  #: absolute tick of sample 0; None before the start
         self._rest = [0.0] * len(self.position_m[0])
+        self.aborted_at: int | None = (
+            None  #: the clock tick the program was abandoned at (the amplifiers off)
+        )
+        self.held_from: int | None = None  #: from this tick on the reference holds ``_held``, at rest
+        self._held: list[float] = self.position_m[0]
 
     @property
     def started(self) -> bool:
@@ -72,6 +96,8 @@ class Program:
 
     def reference(self, k: int) -> tuple[list[float], list[float]]:
         """Reference of absolute tick ``k``: ``(position_m, velocity_m_s)``."""
+        if self.held_from is not None and k >= self.held_from:
+            return self._held, self._rest
         if self.start_tick is None or k < self.start_tick:
             return self.position_m[0], self._rest
         i = k - self.start_tick
@@ -106,18 +132,37 @@ class ReferenceStream:
 
     def due(self, clock_tick: int) -> range:
         """The ticks to publish, in order, once ``/clock`` has reached ``clock_tick``; they count as sent."""
-        last = last_tick_allowed(
-            clock_tick, self.program.end_tick, self.lookahead_ticks, self.hold_lookahead_ticks
-        )
+        prog = self.program
+        end = prog.end_tick if prog.held_from is None else prog.held_from  # an abandoned one is at rest
+        last = last_tick_allowed(clock_tick, end, self.lookahead_ticks, self.hold_lookahead_ticks)
         ticks = range(self.next_tick, last + 1)
         if ticks:
             self.next_tick = last + 1
         return ticks
 
     def running(self) -> bool:
-        """A program is started and its last tick is not yet published."""
+        """A program is started, not abandoned, and its last tick is not yet published."""
         end = self.program.end_tick
-        return end is not None and self.next_tick < end
+        return end is not None and self.next_tick < end and self.program.held_from is None
+
+    def abort(self, clock_tick: int) -> str:
+        """The amplifiers went off at ``clock_tick`` (the ticks due at that clock are out): abandon a
+        program the clock has not yet run through (its last tick may be out already), holding the
+        reference of ``clock_tick`` from the first tick not yet published; returns what was done (see
+        the module docstring)."""
+        prog = self.program
+        end = prog.end_tick
+        if end is None or clock_tick >= end or prog.held_from is not None:  # not started, over, or abandoned
+            return f"amplifiers off at tick {clock_tick}: no program running, nothing to abort"
+        prog._held = prog.reference(clock_tick)[0]
+        prog.aborted_at, prog.held_from = clock_tick, self.next_tick
+        sent = (
+            f" (ticks up to {self.next_tick - 1} were out already)" if self.next_tick > clock_tick + 1 else ""
+        )
+        return (
+            f"program {prog.path!r} aborted at tick {clock_tick} (amplifiers off): the reference of that "
+            f"tick held from tick {self.next_tick} on{sent}; it does not resume"
+        )
 
     def describe(self) -> str:
         """The program and whether it runs, for the log and the services' answers."""

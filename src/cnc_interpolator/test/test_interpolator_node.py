@@ -18,7 +18,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 
 from cnc_core.config import apply_overrides, load_config
 from cnc_interpolator.build import build_interpolator
@@ -228,3 +228,45 @@ def test_resting_ticks_go_out_only_hold_lookahead_ahead(graph):
     end = (interp.position_mm[-1] * 1e-3).tolist()
     for m in listener.refs[n:]:
         assert list(m.position) == end and list(m.velocity) == [0.0, 0.0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("graph", [62], indirect=True)
+def test_amplifiers_off_abort_the_program_and_hold_its_reference(graph):
+    """The plant's /interpolator/amplifiers (std_srvs/SetBool), called right after its /clock of tick
+    300 went out (as the lockstep plant calls it, before the next clock): the node takes that clock
+    first, so the ticks it allows (up to 310, the lookahead of 10) go out as the program has them, and
+    every later one holds the reference of tick 300 at rest, also after the amplifiers come on again; a
+    new program may then be loaded."""
+    interp = build_interpolator("circle", CONFIG)
+    abort_at = 300
+    assert interp.motion_start_tick < abort_at < interp.num_samples - LOOKAHEAD
+    listener = Listener(graph)
+    graph.start("interpolator", *PARAMS)
+    assert graph.spin_until(lambda: len(listener.refs) >= LOOKAHEAD, TIMEOUT_S)
+    assert graph.spin_until(listener.matched, TIMEOUT_S)
+    for k in range(0, abort_at, 25):
+        listener.publish_clock(k)
+    listener.publish_clock(abort_at)
+    off = graph.call(SetBool, "/interpolator/amplifiers", SetBool.Request(data=False))
+    first_held = abort_at + LOOKAHEAD + 1
+    assert off.success and off.message.startswith(
+        f"program 'circle' aborted at tick {abort_at} (amplifiers off): the reference of that tick held "
+        f"from tick {first_held} on (ticks up to {first_held - 1} were out already)"
+    ), off.message
+    on = graph.call(SetBool, "/interpolator/amplifiers", SetBool.Request(data=True))
+    assert on.success and on.message == "amplifiers on: the aborted program stays held"
+    for k in range(abort_at + 1, abort_at + 101):
+        listener.publish_clock(k)
+    total = abort_at + 100 + LOOKAHEAD + 1
+    assert graph.spin_until(lambda: len(listener.refs) >= total, TIMEOUT_S)
+    assert _sent_so_far(graph) == total  # ~/load is no longer refused: the program is over
+    assert listener.ticks() == list(range(total))
+    pos_m = (interp.position_mm * 1e-3).tolist()
+    vel_m = (interp.velocity_mm_s * 1e-3).tolist()
+    assert any(v != 0.0 for v in vel_m[abort_at])  # aborted in motion
+    for k, m in enumerate(listener.refs):
+        if k < first_held:
+            assert (list(m.position), list(m.velocity)) == (pos_m[k], vel_m[k]), k
+        else:
+            assert (list(m.position), list(m.velocity)) == (pos_m[abort_at], [0.0, 0.0]), k

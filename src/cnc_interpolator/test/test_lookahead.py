@@ -5,7 +5,7 @@ import math
 import pytest
 
 from cnc_interpolator.interpolator import Interpolator
-from cnc_interpolator.lookahead import Program, ReferenceStream, last_tick_allowed
+from cnc_interpolator.lookahead import Program, ReferenceStream, held_from_tick, last_tick_allowed
 from cnc_interpolator.toolpath import paper_circle
 
 from .conftest import SETTINGS, TS, A, F, J
@@ -106,3 +106,59 @@ def test_load_is_refused_while_a_program_runs():
     waiting = ReferenceStream(circle(), 100, 20, autostart=False)
     assert waiting.load_refusal() is None and not waiting.running()
     assert waiting.load(circle(), autostart=False).endswith("waiting for ~/start")
+
+
+# ------------------------------------------------------------------------------------------------ abort
+def _published(stream: ReferenceStream, clocks) -> dict[int, tuple[list[float], list[float]]]:
+    """What the node publishes for each clock in ``clocks``, by tick (each tick once)."""
+    out = {}
+    for c in clocks:
+        for k in stream.due(c):
+            assert k not in out
+            out[k] = stream.program.reference(k)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("abort_at", "first_held"),
+    [
+        (0, 201),  # the lookahead ahead of the abort's clock
+        (300, 501),
+        (900, 1101),
+        (CIRCLE_TICKS - 70, CIRCLE_TICKS),  # the program's last tick was out: the ticks after it held
+        (CIRCLE_TICKS - 2, CIRCLE_TICKS - 2 + 21),  # resting ticks were out 20 ahead already
+    ],
+)
+def test_an_abort_holds_the_reference_of_its_tick_from_the_first_tick_not_yet_out(abort_at, first_held):
+    """Lookahead 200, hold 20, clocks every 7 ticks, then the abort's own clock: the ticks due at that
+    clock go out as the program has them; every later one holds the reference of the abort's tick at
+    rest, for as long as the clock goes on; the stream's own bookkeeping and the engine's formula
+    (held_from_tick) name the same first held tick."""
+    program = circle()
+    stream = ReferenceStream(program, 200, 20, autostart=True)
+    sent = _published(stream, [-1, *range(0, abort_at, 7), abort_at])
+    assert stream.next_tick == held_from_tick(abort_at, CIRCLE_TICKS, 200, 20) == first_held
+    held_position = program.reference(abort_at)[0]
+    assert "aborted at tick" in stream.abort(abort_at) and not stream.running()
+    assert stream.load_refusal() is None  # a new program may be loaded
+    later = _published(stream, range(abort_at + 1, CIRCLE_TICKS + 400))
+    assert sorted(later) == list(range(first_held, CIRCLE_TICKS + 400 + 20))
+    for k in later:
+        assert later[k] == (held_position, [0.0, 0.0]), k
+    unaborted = circle()
+    unaborted.start_tick = 0
+    for k in sent:  # what was out already is what the program has
+        assert sent[k] == unaborted.reference(k), k
+    assert stream.due(CIRCLE_TICKS + 399) == range(0)  # each tick once
+
+
+def test_an_abort_of_no_running_program_changes_nothing():
+    waiting = ReferenceStream(circle(), 200, 20, autostart=False)  # not started: the start point held
+    assert waiting.abort(5).endswith("no program running, nothing to abort")
+    assert waiting.program.held_from is None and waiting.start()[0]
+    over = ReferenceStream(circle(), LOOKAHEAD, HOLD, autostart=True)
+    over.due(CIRCLE_TICKS)  # the clock through the program's end
+    assert "nothing to abort" in over.abort(CIRCLE_TICKS) and over.program.held_from is None
+    over.due(CIRCLE_TICKS - 1)
+    assert "aborted" in over.abort(CIRCLE_TICKS - 1)  # its last tick: not yet run through
+    assert "nothing to abort" in over.abort(CIRCLE_TICKS - 1)  # once

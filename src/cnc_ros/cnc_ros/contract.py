@@ -26,6 +26,7 @@ from cnc_ros.wire import decode_string
 
 __all__ = [
     "AMPLIFIERS_SERVICE",
+    "INTERPOLATOR_AMPLIFIERS_SERVICE",
     "BACKGROUND_READER_DEPTH",
     "CONTRACT",
     "MAX_LOOKAHEAD_TICKS",
@@ -170,6 +171,9 @@ _BY_NAME = {spec.name: spec for spec in CONTRACT}
 #: The service (std_srvs/SetBool) by which the plant tells axis a's servo, between two ticks, that the
 #: amplifiers are on (True) or off (False) from the tick it just took the commands of; served by the servo.
 AMPLIFIERS_SERVICE = "/axis_{axis}/amplifiers"
+#: The same, told to the interpolator (served by it): off, it abandons its program and holds
+#: (``cnc_interpolator.lookahead``).
+INTERPOLATOR_AMPLIFIERS_SERVICE = "/interpolator/amplifiers"
 
 
 def topic(name: str) -> TopicSpec:

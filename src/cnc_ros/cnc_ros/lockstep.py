@@ -39,10 +39,13 @@ from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 from std_srvs.srv import SetBool
 
-from cnc_ros.contract import AMPLIFIERS_SERVICE
+from cnc_ros.contract import AMPLIFIERS_SERVICE, INTERPOLATOR_AMPLIFIERS_SERVICE
 from cnc_ros.polled_spin import spin_ready_callbacks, take_queued
 
 __all__ = ["AmplifierStateLink", "LockstepShutdown", "LockstepWaitSet", "call_service", "serve_in_process"]
+
+#: The interpolator's reference: a publisher of it says an interpolator is in the graph.
+REFERENCE_TOPIC = "/cnc/reference"
 
 
 class LockstepShutdown(Exception):  # noqa: N818 - not an error: a request to stop
@@ -261,24 +264,41 @@ def call_service(client: Client, request: object, timeout_s: float) -> object | 
 class AmplifierStateLink:
     """The plant's side of :data:`cnc_ros.contract.AMPLIFIERS_SERVICE`: tells every servo, between two
     ticks, that the amplifiers went off or on, and waits for each answer (:func:`call_service`), so that
-    a servo knows it before the feedback of the next tick reaches it, as the engine's controllers do."""
+    a servo knows it before the feedback of the next tick reaches it, as the engine's controllers do.
+    The interpolator is told the same first (:data:`~cnc_ros.contract.INTERPOLATOR_AMPLIFIERS_SERVICE`,
+    off: it abandons its program), when one serves it: a graph without one (a test's driver) has
+    nothing to tell, and a graph with one waits for its service before tick 0 (:meth:`missing`)."""
 
     def __init__(self, node: Node, axes: Sequence[str], timeout_s: float = 1.0) -> None:
         self._clients = {a: node.create_client(SetBool, AMPLIFIERS_SERVICE.format(axis=a)) for a in axes}
+        self._interpolator = node.create_client(SetBool, INTERPOLATOR_AMPLIFIERS_SERVICE)
+        self._node = node
         self._logger = node.get_logger()
         self.timeout_s = timeout_s
         self.told_enabled = True  #: what the servos were last told (they start with the amplifiers on)
 
+    def _interpolator_served(self) -> bool:
+        client = self._interpolator
+        return (client.context, client.service_name) in _SERVED_HERE or client.service_is_ready()
+
+    def missing(self) -> list[str]:
+        """Before tick 0: the interpolator's service, while an interpolator is in the graph (a publisher
+        of its reference) whose service is not yet seen, so that no change of the run goes untold."""
+        if self._interpolator_served() or self._node.count_publishers(REFERENCE_TOPIC) == 0:
+            return []
+        return [f"the interpolator's {INTERPOLATOR_AMPLIFIERS_SERVICE}"]
+
     def tell(self, enabled: bool) -> list[str]:
-        """Tell the servos ``enabled`` if it is not what they were last told; the axes that did not answer
-        (each logged as an error)."""
+        """Tell the interpolator and the servos ``enabled`` if it is not what they were last told; the
+        axes whose servo did not answer (each logged as an error, as an interpolator that did not)."""
         if enabled == self.told_enabled:
             return []
         self.told_enabled = enabled
+        request = SetBool.Request(data=enabled)
+        if self._interpolator_served() and call_service(self._interpolator, request, self.timeout_s) is None:
+            self._logger.error(f"the interpolator did not answer {self._interpolator.srv_name}")
         silent = [
-            a
-            for a, client in self._clients.items()
-            if call_service(client, SetBool.Request(data=enabled), self.timeout_s) is None
+            a for a, client in self._clients.items() if call_service(client, request, self.timeout_s) is None
         ]
         for a in silent:
             self._logger.error(f"the servo of axis {a} did not answer {self._clients[a].srv_name}")

@@ -136,7 +136,9 @@ class PlantNode(LifecycleNode):
             return False
         readers = self.feedback_pub.get_subscription_count(), self.true_pub.get_subscription_count()
         publishers = {a: s.get_publisher_count() for a, s in zip(self.axes, self.command_subs, strict=True)}
-        ready, report, fault = self.gate.check(*readers, publishers, time.monotonic())
+        ready, report, fault = self.gate.check(
+            *readers, publishers, time.monotonic(), self.servo_amplifiers.missing()
+        )
         if report:
             self.get_logger().info(report)
         if fault:

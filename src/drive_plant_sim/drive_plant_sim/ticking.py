@@ -91,10 +91,15 @@ class StartGate:
         )
 
     def missing(
-        self, feedback_readers: int, true_state_readers: int, command_publishers: Mapping[str, int]
+        self,
+        feedback_readers: int,
+        true_state_readers: int,
+        command_publishers: Mapping[str, int],
+        others: Sequence[str] = (),
     ) -> list[str]:
-        """What is not matched yet, given the matched counts (empty when every peer is there)."""
-        out = []
+        """What is not matched yet, given the matched counts and the ``others`` the node found missing
+        itself (empty when every peer is there)."""
+        out = list(others)
         if feedback_readers < self.feedback_readers:
             out.append(f"/drive/feedback readers {feedback_readers}/{self.feedback_readers}")
         if true_state_readers < self.true_state_readers:
@@ -123,10 +128,11 @@ class StartGate:
         true_state_readers: int,
         command_publishers: Mapping[str, int],
         now_s: float,
+        others: Sequence[str] = (),
     ) -> tuple[bool, str | None, str | None]:
         """:meth:`missing` and :meth:`poll` at ``now_s``, and :meth:`timed_out`: (tick 0 may go out, a
         line to log or None, the fault of a start-up timeout or None)."""
-        missing = self.missing(feedback_readers, true_state_readers, command_publishers)
+        missing = self.missing(feedback_readers, true_state_readers, command_publishers, others)
         ready, report = self.poll(missing, now_s)
         fault = None
         if not ready and self.timed_out(now_s):

@@ -41,6 +41,16 @@ def test_readers_beyond_the_servos_must_read_the_true_state_too():
     assert gate.missing(4, 2, {"x": 1, "y": 0}) == ["a publisher of /axis_y/command (axis y)"]
 
 
+def test_what_the_node_finds_missing_itself_holds_tick_0_back_too():
+    gate = StartGate(("x",), 0, 0.0, settle_s=0.0)
+    service = ["the interpolator's /interpolator/amplifiers"]
+    assert gate.check(1, 0, {"x": 1}, 0.0, service)[:2] == (
+        False,
+        "waiting for peers (0 s): missing " + service[0],
+    )
+    assert gate.check(1, 0, {"x": 1}, 1.0, [])[0]
+
+
 def test_missing_peers_are_reported_at_once_and_then_every_period():
     gate = StartGate(("x", "y"), 0, 0.0, report_period_s=3.0)
     missing = gate.missing(0, 0, {"x": 0, "y": 0})
