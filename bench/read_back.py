@@ -12,6 +12,11 @@ medians, their ratios to the 1-minute program's and, with a base, head / base, t
 ``results/read_back.json``.
 
     .venv/bin/python bench/read_back.py [--minutes 1 2 5 10] [--repeats 3] [--base REV [--base-minutes 1 2]]
+
+``--reader replay`` measures `cnc replay`'s reading instead (``cnc_bringup.replay.read_bag``, then every
+message of every topic in its play order, as the player takes them, without publishing), written to
+``results/read_back_replay.json``; a base revision that kept every message in memory is read the same
+way (its ``Bag.messages`` list).
 """
 
 from __future__ import annotations
@@ -45,15 +50,40 @@ _READ = (
 )
 
 
+#: The same for `cnc replay`: the bag read, then its messages in play order (a base revision that kept
+#: them all in ``Bag.messages`` hands that list over).
+_REPLAY = (
+    "import json, resource, sys, time\n"
+    "from cnc_bringup.replay import read_bag\n"
+    "before_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+    "start = time.perf_counter()\n"
+    "bag = read_bag(sys.argv[1])\n"
+    "if callable(bag.messages):\n"
+    "    played = sum(1 for _ in bag.messages(bag.topics))\n"
+    "else:\n"
+    "    played = sum(1 for _ in bag.messages)\n"
+    "wall_s = time.perf_counter() - start\n"
+    "peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+    "print(json.dumps({'wall_s': wall_s, 'read_mb': (peak_kb - before_kb) / 1024, 'ticks': None,"
+    " 'messages': played}))\n"
+)
+READERS = {"recording": _READ, "replay": _REPLAY}
+
+
 def _sources_path(root: Path) -> str:
     return os.pathsep.join(str(p) for p in sorted((root / "src").iterdir()) if p.is_dir())
 
 
-def one_read(root: Path, recording: Path) -> dict:
-    """``read_recording(recording)`` with ``root``'s sources: wall (s), peak above imports (MB)."""
+def one_read(root: Path, recording: Path, reader: str = "recording") -> dict:
+    """``read_recording(recording)`` (or the replay's reading) with ``root``'s sources: wall (s), peak
+    above imports (MB)."""
     env = dict(os.environ, PYTHONPATH=_sources_path(root))
     out = subprocess.run(
-        [sys.executable, "-c", _READ, str(recording)], env=env, capture_output=True, text=True, check=True
+        [sys.executable, "-c", READERS[reader], str(recording)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     return json.loads(out.stdout)
 
@@ -94,8 +124,12 @@ def main() -> int:
     parser.add_argument(
         "--base-minutes", type=float, nargs="+", default=None, help="the lengths the base reads (all)"
     )
-    parser.add_argument("--output", type=Path, default=REPO / "bench" / "results" / "read_back.json")
+    parser.add_argument("--reader", choices=sorted(READERS), default="recording")
+    parser.add_argument("--output", type=Path, default=None, help="default: results/read_back[_replay].json")
     args = parser.parse_args()
+    if args.output is None:
+        suffix = "" if args.reader == "recording" else f"_{args.reader}"
+        args.output = REPO / "bench" / "results" / f"read_back{suffix}.json"
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         sides = {"head": REPO}
@@ -122,7 +156,7 @@ def main() -> int:
                     for side in order:
                         if side == "base" and m not in base_minutes:
                             continue
-                        runs[side][f"{m:g}"].append(one_read(sides[side], recordings[m]))
+                        runs[side][f"{m:g}"].append(one_read(sides[side], recordings[m], args.reader))
                         print(
                             f"{side} {m:g} min: {json.dumps(runs[side][f'{m:g}'][-1])}",
                             file=sys.stderr,
@@ -136,7 +170,11 @@ def main() -> int:
                 )
     report = {
         "benchmark": "read_back",
-        "command": "read_recording(FILE) of cnc sim --path POCKET.ngc --record FILE",
+        "command": {
+            "recording": "read_recording(FILE)",
+            "replay": "cnc_bringup.replay.read_bag(FILE), then every message in play order",
+        }[args.reader]
+        + " of cnc sim --path POCKET.ngc --record FILE",
         "base": args.base,
         "repeats": args.repeats,
         "load_average": os.getloadavg(),

@@ -235,4 +235,8 @@ def test_wall_clock_mode_reports_its_deadline_misses():
     assert 0 < period["p50_ms"] <= period["p99_ms"] <= period["p99.9_ms"] <= period["max_ms"]
     assert isinstance(period["deadline_misses"], int) and 0 <= period["deadline_misses"] <= summary["ticks"]
     assert summary["clock"] == "wall" and summary["dropped_ticks"] == 0
+    assert all(period[f"longest_silence_ms_{a}"] > 0 for a in ("x", "y"))
+    assert isinstance(summary["realtime_scheduling"], bool)
+    if os.geteuid() == 0:  # CAP_SYS_NICE: SCHED_RR for the plant and servos is granted
+        assert summary["realtime_scheduling"] is True
     assert wait_gone(84) == []

@@ -13,6 +13,7 @@ import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import rclpy
 import yaml
@@ -100,15 +101,64 @@ def test_a_bag_directory_reads_as_its_mcap_file(tmp_path, capsys):
         for i in range(3):
             w.write("/probe_a", serialize_message(String(data=str(i))), (3 - i) * 1000)
     bag = read_bag(tmp_path / "bag")
-    assert [(t, n) for t, n, _ in bag.messages] == [
+    messages = list(bag.messages(bag.topics))
+    assert [(t, n) for t, n, _ in messages] == [
         (1000, "/probe_a"),
         (2000, "/probe_a"),
         (3000, "/probe_a"),
     ]
-    assert [deserialize_message(d, String).data for *_, d in bag.messages] == ["2", "1", "0"]
+    assert [deserialize_message(d, String).data for *_, d in messages] == ["2", "1", "0"]
     assert bag.topics["/probe_a"].qos_profiles == yaml.safe_load(QOS_A)
     _probe_bag(tmp_path / "bag" / "second.mcap")
     assert "2 .mcap files" in _refusal(capsys, str(tmp_path / "bag"))
+
+
+@pytest.mark.parametrize("chunk_messages", [None, 7, 100])
+def test_messages_come_in_log_time_order_ties_in_file_order_read_again_from_the_file(
+    tmp_path, chunk_messages
+):
+    """Log times mostly rising with noise, some far out of place and many ties, on two topics (as a
+    recording holds references sent ahead of the clock and monitor topics written after their ticks),
+    in one chunk or many that overlap in time: the order is Python's stable sort of (log time, file
+    position), for all topics and one."""
+    rng = np.random.default_rng(7)
+    times = (np.arange(3000) // 3 + rng.integers(-20, 20, size=3000)) * 1_000_000
+    times[::97] = rng.integers(0, 1000, size=len(times[::97])) * 1_000_000  # far out of place
+    times[1000:1060] = 333_000_000  # one time for many messages in a row: ties across chunks
+    times = np.clip(times, 0, None)
+    names = [("/probe_a", "/probe_b")[i % 3 == 0] for i in range(len(times))]
+    with Ros2McapWriter(tmp_path / "shuffled.mcap", chunk_messages=chunk_messages) as w:
+        w.add_topic("/probe_a", "std_msgs/msg/String", QOS_A)
+        w.add_topic("/probe_b", "std_msgs/msg/String", QOS_B)
+        for i, (t, name) in enumerate(zip(times.tolist(), names, strict=True)):
+            w.write(name, serialize_message(String(data=str(i))), t)
+    bag = read_bag(tmp_path / "shuffled.mcap")
+    assert {t: bag.topics[t].count for t in bag.topics} == {"/probe_a": 2000, "/probe_b": 1000}
+    for topics in (("/probe_a", "/probe_b"), ("/probe_b",)):
+        expected = sorted(
+            (t, i) for i, (t, n) in enumerate(zip(times.tolist(), names, strict=True)) if n in topics
+        )
+        got = list(bag.messages(topics))
+        assert [(t, int(deserialize_message(d, String).data)) for t, _, d in got] == expected
+        assert all(names[int(deserialize_message(d, String).data)] == n for _, n, d in got)
+
+
+def test_reading_a_bag_keeps_no_message(tmp_path):
+    """What read_bag holds of 100 000 messages of 200 bytes (20 MB): the chunk being read; the messages
+    are read again as they are played."""
+    import tracemalloc
+
+    payload = serialize_message(String(data="x" * 190))
+    with Ros2McapWriter(tmp_path / "big.mcap") as w:
+        w.add_topic("/probe_a", "std_msgs/msg/String", QOS_A)
+        for i in range(100_000):
+            w.write("/probe_a", payload, i * 1_000_000)
+    tracemalloc.start()
+    bag = read_bag(tmp_path / "big.mcap")
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert bag.topics["/probe_a"].count == 100_000
+    assert peak < 4_000_000, peak  # the writer's chunks are well under 2 MB
 
 
 def test_an_unknown_topic_or_a_bad_rate_gets_one_line_and_exit_2(tmp_path, capsys):

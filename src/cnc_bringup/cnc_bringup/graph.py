@@ -231,7 +231,7 @@ class GraphRunner:
         without it, 384-1 127 of the 3 200 ticks missed a command and an axis' commands stopped for up
         to 20 ms (the command watchdog's limit); with it, 3-92 and at most 6.8 ms. Where it is refused
         (no CAP_SYS_NICE, RLIMIT_RTPRIO 0) the run goes on without, and says so."""
-        if self.clock_mode != "wall":
+        if self.clock_mode != "wall" or self.REALTIME_PRIORITY <= 0:  # 0: the default policy (a benchmark's)
             return
         critical = [p for p in self.processes if p.name in PLANT_PROCESSES or p.name.startswith("servo_")]
         if not on:

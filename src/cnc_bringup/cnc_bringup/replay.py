@@ -1,13 +1,16 @@
 """`cnc replay BAG`: a recording's messages republished at their recorded times, as ``ros2 bag play``.
 
-The bag (a ``.mcap`` file, or a rosbag2 bag directory holding one) is read whole before anything is
-published, with the ``mcap`` library's record stream (:func:`read_bag`): every channel's topic, type
-(the schema name) and recorded QoS (rosbag2's ``offered_qos_profiles`` channel metadata), and every
-message's log time and serialized CDR payload. A file that is missing, not MCAP, not ROS 2 (a channel
-of the selected topics that is not CDR of a ``ros2msg`` schema), damaged or cut short (no footer) is
-refused with one line (exit 2), as is a ``--topics`` name the bag does not hold.
+The bag (a ``.mcap`` file, or a rosbag2 bag directory holding one) is read through once before anything
+is published (:func:`read_bag`, :class:`contour_monitor.bag_reader.BagStream`, CRCs checked): every
+channel's topic, type (the schema name) and recorded QoS (rosbag2's ``offered_qos_profiles`` channel
+metadata), each topic's message count and first and last log time; no message is kept. A file that
+is missing, not MCAP, not ROS 2 (a channel of the selected topics that is not CDR of a ``ros2msg``
+schema), damaged or cut short (no footer) is refused with one line (exit 2), as is a ``--topics``
+name the bag does not hold. The messages are read again as they are played (:meth:`Bag.messages`,
+in log-time order through the summary's chunk indexes): only the chunks whose times overlap the
+current one are in memory.
 
-The messages then go out in log-time order (ties in file order) through :class:`cnc_ros.player.Player`:
+The messages go out in log-time order (ties in file order) through :class:`cnc_ros.player.Player`:
 one publisher per topic with the recorded QoS, each payload at ``(log time - first log time) / rate``
 after the start, unchanged. ``--clock`` adds ``/clock`` = the log time of each message before it (the
 bag's own ``/clock`` is then not replayed), so that a node on ``use_sim_time`` runs on the recording's
@@ -17,18 +20,16 @@ time. ``--loop`` plays the bag again until Ctrl-C; Ctrl-C ends a replay cleanly 
 from __future__ import annotations
 
 import os
-import struct
 import sys
 import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from mcap.exceptions import EndOfFile, InvalidMagic
-from mcap.records import Channel, Footer, Header, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Schema
 
-from contour_monitor.bag_reader import BagError, mcap_file_of
+from contour_monitor.bag_reader import BagError, BagStream, mcap_file_of, messages_in_log_time_order
 
 from .preflight import InputError, check_run_environment
 
@@ -53,12 +54,25 @@ class BagTopic:
 
 @dataclass
 class Bag:
-    """What :func:`read_bag` reads: the topics, and the messages as ``(log time ns, topic, CDR payload)``
-    in log-time order (ties in file order)."""
+    """What :func:`read_bag` reads: the topics, with their message counts and first and last log times;
+    :meth:`messages` reads the messages."""
 
     path: Path
+    file: Path  #: the ``.mcap`` file
     topics: dict[str, BagTopic] = field(default_factory=dict)
-    messages: list[tuple[int, str, bytes]] = field(default_factory=list)
+    times: dict[str, tuple[int, int]] = field(default_factory=dict)  #: topic -> first, last log time (ns)
+
+    def span_ns(self, topics: Iterable[str]) -> tuple[int, int] | None:
+        """The first and last log time of the messages of ``topics`` (None: they have none)."""
+        spans = [self.times[t] for t in topics if t in self.times]
+        return (min(a for a, _ in spans), max(b for _, b in spans)) if spans else None
+
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[int, str, bytes]]:
+        """``(log time ns, topic, CDR payload)`` of ``topics`` in log-time order, ties in file order, read
+        from the file as they are taken (:func:`contour_monitor.bag_reader.messages_in_log_time_order`:
+        only the chunks whose times overlap the one being played are in memory)."""
+        for log_time, channel, data in messages_in_log_time_order(self.file, topics):
+            yield log_time, channel.topic, data
 
 
 def _mcap_file(path: Path) -> Path:
@@ -89,60 +103,41 @@ def _topic_of(channel: Channel, schemas: dict[int, Schema], path: Path) -> BagTo
     )
 
 
-def _unreadable(exc: Exception, messages: int) -> str:
-    """Why the record stream failed, in words."""
-    if isinstance(exc, InvalidMagic):
-        return "not an MCAP file (it does not start with the MCAP magic)"
-    if isinstance(exc, EndOfFile | struct.error):
-        return f"truncated: ends inside a record, after {messages} messages"
-    return f"damaged after {messages} messages ({type(exc).__name__}: {exc})"
-
-
 def read_bag(path: str | os.PathLike[str]) -> Bag:
-    """Every topic and message of the recording at ``path``; :class:`InputError` (one line) if it cannot.
+    """Every topic of the recording at ``path``, with its message count and first and last log time;
+    :class:`InputError` (one line) if it cannot be replayed: missing, not MCAP, damaged (a CRC
+    included) or cut short. Keeps no message.
 
-    Reads the record stream front to back (the ``mcap`` library's ``StreamReader``, CRCs checked), so
-    that a file cut short is told by its missing footer rather than by a summary that is not there.
+    Reads the records front to back, so that a file cut short is told by its missing footer rather than
+    by a summary that is not there.
     """
-    bag = Bag(Path(path))
-    file = _mcap_file(bag.path)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, BagTopic] = {}
-    seen_footer, profile = False, None
+    file = _mcap_file(Path(path))
+    bag = Bag(Path(path), file)
+    read = 0
     try:
-        with open(file, "rb") as stream:
-            for record in StreamReader(stream, validate_crcs=True).records:
-                if isinstance(record, Message):
-                    topic = channels[record.channel_id]
-                    topic.count += 1
-                    bag.messages.append((record.log_time, topic.name, record.data))
-                elif isinstance(record, Channel):
-                    channels[record.id] = bag.topics.setdefault(
-                        record.topic, _topic_of(record, schemas, file)
-                    )
-                elif isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Header):
-                    profile = record.profile
-                elif isinstance(record, Footer):
-                    seen_footer = True
+        stream = BagStream(file, validate_crcs=True)
+        for channel, log_time, _, _ in stream:
+            read += 1
+            topic = bag.topics.get(channel.topic)
+            if topic is None:
+                topic = bag.topics[channel.topic] = _topic_of(channel, stream.contents.schemas, file)
+                bag.times[channel.topic] = (log_time, log_time)
+            topic.count += 1
+            first, last = bag.times[channel.topic]
+            if log_time < first or log_time > last:
+                bag.times[channel.topic] = (min(first, log_time), max(last, log_time))
+    except BagError as exc:
+        raise InputError(str(exc)) from None
     except OSError as exc:
         raise InputError(f"{file}: {exc.strerror or exc}") from None
-    except KeyError as exc:
-        raise InputError(f"{file}: a message of channel {exc} that no channel record declares") from None
-    except InputError:
-        raise
-    # A foreign or damaged file can fail in the record parser, a decompressor or a CRC check: each is
-    # a file this command cannot replay, said in one line.
-    except Exception as exc:
-        raise InputError(f"{file}: {_unreadable(exc, len(bag.messages))}") from None
-    if not seen_footer:
-        raise InputError(
-            f"{file}: truncated: ends after {len(bag.messages)} messages without the MCAP footer"
-        )
-    if profile not in ("ros2", ""):
-        raise InputError(f"{file}: an MCAP of profile {profile!r}, not a ROS 2 recording")
-    bag.messages.sort(key=lambda m: m[0])  # stable: ties keep the file's order
+    contents = stream.contents
+    if not contents.complete:
+        raise InputError(f"{file}: truncated or damaged after {read} messages: {contents.problem}")
+    if contents.profile not in ("ros2", ""):
+        raise InputError(f"{file}: an MCAP of profile {contents.profile!r}, not a ROS 2 recording")
+    for channel in contents.channels.values():  # a topic without messages is a topic of the bag all the same
+        if channel.topic not in bag.topics:
+            bag.topics[channel.topic] = _topic_of(channel, contents.schemas, file)
     return bag
 
 
@@ -214,21 +209,22 @@ def run_command(args) -> int:
     check_run_environment(None)  # before rclpy loads: an unknown RMW would exit at once
     bag = read_bag(args.bag)
     chosen = selected_topics(bag, args.topics, args.clock)
-    messages = [m for m in bag.messages if m[1] in chosen]
-    if not messages:
+    span = bag.span_ns(chosen)
+    if span is None:
         raise InputError(f"{bag.path}: no message of {', '.join(chosen) or 'any topic'} to replay")
     topics, lines = _replay_topics(chosen)
-    span_s = (messages[-1][0] - messages[0][0]) * 1e-9
+    count = sum(t.count for t in chosen.values())
     clock = ", /clock from the log times" if args.clock else ""
+    span_s = (span[1] - span[0]) * 1e-9
     print(
-        f"replaying {bag.path}: {len(messages)} messages of {len(chosen)} topics over {span_s:.3f} s, "
+        f"replaying {bag.path}: {count} messages of {len(chosen)} topics over {span_s:.3f} s, "
         f"rate {args.rate:g}{clock}"
     )
     print("\n".join(lines), flush=True)
-    return _play(args, topics, messages, _clock_qos(bag) if args.clock else None)
+    return _play(args, topics, lambda: bag.messages(chosen), _clock_qos(bag) if args.clock else None)
 
 
-def _play(args, topics: list, messages: list[tuple[int, str, bytes]], clock_qos) -> int:
+def _play(args, topics: list, messages: Callable[[], Iterable[tuple[int, str, bytes]]], clock_qos) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -250,7 +246,7 @@ def _play(args, topics: list, messages: list[tuple[int, str, bytes]], clock_qos)
         passes = 0
         while True:
             passes += 1
-            r = player.play(messages, args.rate)
+            r = player.play(messages(), args.rate)
             pace = r.recorded_s / r.wall_s if r.wall_s > 0 else float("nan")
             print(
                 f"pass {passes}: {r.published} messages in {r.wall_s:.3f} s ({pace:.2f}x the recorded pace), "

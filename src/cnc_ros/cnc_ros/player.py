@@ -20,7 +20,7 @@ replay at a higher rate needs that more, not less). Its ``--clock`` publishes on
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from rclpy.duration import Duration
@@ -149,18 +149,19 @@ class Player:
             time.sleep(0.05)
         time.sleep(SETTLE_S)
 
-    def play(self, messages: Sequence[tuple[int, str, bytes]], rate: float) -> PassReport:
-        """Publish ``(log time ns, topic, payload)`` in the given order, each at its due time; see the
-        module docstring. Per-message hot path: one sleep until due, at most one clock, one publish."""
+    def play(self, messages: Iterable[tuple[int, str, bytes]], rate: float) -> PassReport:
+        """Publish ``(log time ns, topic, payload)`` in the given order, each at its due time (the first
+        one at once); see the module docstring. Per-message hot path: one sleep until due, at most one
+        clock, one publish."""
         report = PassReport()
-        if not messages:
-            return report
         publish = {name: p.publish for name, p in self.publishers.items()}
         clock = self.clock.publish if self.clock is not None else None
-        first_ns, last_clock_ns = messages[0][0], None
+        first_ns = last_clock_ns = log_ns = None
         ns_per_log_ns = 1.0 / rate
         start = time.perf_counter_ns()
         for log_ns, name, data in messages:
+            if first_ns is None:
+                first_ns, start = log_ns, time.perf_counter_ns()
             due = start + int((log_ns - first_ns) * ns_per_log_ns)
             now = time.perf_counter_ns()
             if due > now:
@@ -175,8 +176,10 @@ class Player:
                 last_clock_ns = log_ns
             publish[name](data)
             report.published += 1
+        if first_ns is None:
+            return report
         report.wall_s = (time.perf_counter_ns() - start) * 1e-9
-        report.recorded_s = (messages[-1][0] - first_ns) * 1e-9
+        report.recorded_s = (log_ns - first_ns) * 1e-9
         return report
 
     def wait_for_acknowledgements(self, timeout_s: float) -> list[str]:

@@ -25,10 +25,11 @@ Nothing here imports rclpy.
 
 from __future__ import annotations
 
+import heapq
 import os
 import struct
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -36,10 +37,11 @@ from pathlib import Path
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError, UnsupportedCompressionError
 from mcap.opcode import Opcode
+from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Footer, Header, Message, MessageIndex, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
-__all__ = ["BagContents", "BagError", "mcap_file_of", "read_bag"]
+__all__ = ["BagContents", "BagError", "BagStream", "mcap_file_of", "messages_in_log_time_order", "read_bag"]
 
 
 class BagError(ValueError):
@@ -72,6 +74,9 @@ class BagContents:
     counts: dict[str, int] = field(default_factory=dict)  #: messages read, per topic
     metadata: dict[str, list[dict[str, str]]] = field(default_factory=dict)  #: name -> records, in order
     summary_counts: dict[str, int] | None = None  #: per topic, from the summary's statistics
+    counts_by_channel: dict[int, int] | None = (
+        None  #: the same by channel id, as the statistics record has it
+    )
     complete: bool = False  #: the footer was reached
     problem: str | None = None  #: why the file is not complete, one line
     bytes_read: int = 0  #: offset of the end of the last record read whole
@@ -111,39 +116,169 @@ def _open_stream(path: Path):
 OnMessage = Callable[["BagContents", Channel, int, int, bytes], None]
 
 
-def read_bag(path: str | os.PathLike[str], on_message: OnMessage | None = None) -> BagContents:
+def read_bag(
+    path: str | os.PathLike[str], on_message: OnMessage | None = None, validate_crcs: bool = False
+) -> BagContents:
     """Read the recording at ``path`` (an ``.mcap`` file or a bag directory) as far as it is readable.
 
     Without ``on_message`` every message is kept in :attr:`BagContents.messages`; with it, each is
-    handed to it in file order and none is kept.
+    handed to it in file order and none is kept. ``validate_crcs``: a chunk or data section whose CRC
+    does not match ends the reading there, as a damaged record does.
 
     Raises
     ------
     BagError
         If ``path`` is not a recording at all: missing, empty, not an MCAP file.
     """
-    mcap = mcap_file_of(path)
-    size = mcap.stat().st_size
-    if size == 0:
-        raise BagError(f"{str(mcap)!r} is empty (0 bytes): not even an MCAP header was written")
-    with _open_stream(mcap) as stream:
-        records = _StreamReader(stream, emit_chunks=True, record_size_limit=size).records
-        try:
-            first = next(records)
-        except _UNREADABLE as exc:
-            raise BagError(f"{str(mcap)!r} is not an MCAP file ({exc or type(exc).__name__})") from None
-        if not isinstance(first, Header):
-            raise BagError(f"{str(mcap)!r} does not start with an MCAP header")
-        bag = BagContents(mcap, first.profile, first.library, file_size=size)
-        try:
-            _read_records(bag, records, stream, on_message)
-        except _CallerError as exc:
-            raise exc.__cause__ from None
+    stream = BagStream(path, validate_crcs)
+    bag = stream.contents
+    for channel, log_time, sequence, data in stream:
+        if on_message is None:
+            # Message's fields in their declared order: channel_id, log_time, data, publish_time, sequence
+            bag.messages.append((channel, Message(channel.id, log_time, data, stream.publish_time, sequence)))
+        else:
+            on_message(bag, channel, log_time, sequence, data)
     return bag
 
 
-class _CallerError(Exception):
-    """Carries an exception of ``on_message`` past the handlers of a damaged file (its ``__cause__``)."""
+def messages_in_log_time_order(
+    path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> Iterator[tuple[int, Channel, bytes]]:
+    """``(log time ns, channel, payload)`` of the messages of ``topics`` (None: all) of a complete
+    recording, in log-time order, ties in file order (chunk by chunk, record by record), as rosbag2
+    plays them.
+
+    Through the summary's chunk indexes: the chunks are taken in the order of their first log time, a
+    chunk once no message waiting can come after its first, and only the messages of the chunks whose
+    times overlap the one being played wait in memory (a recording's monitor topics, written after the
+    ticks they belong to, overlap the ticks' chunks), each chunk split as :func:`read_bag` splits it.
+    A file without chunk indexes is left to the ``mcap`` library's reader.
+    """
+    wanted_topics = None if topics is None else set(topics)
+    with open(mcap_file_of(path), "rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        if summary is None or not summary.chunk_indexes:
+            for _, channel, message in reader.iter_messages(wanted_topics, log_time_order=True):
+                yield message.log_time, channel, message.data
+            return
+        channels = summary.channels
+        wanted = {cid for cid, ch in channels.items() if wanted_topics is None or ch.topic in wanted_topics}
+        chunks = sorted(summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset))
+        waiting: list[tuple[int, int, int, int, bytes]] = []  # a heap: log time, chunk, record, channel, data
+        next_chunk = 0
+        while next_chunk < len(chunks) or waiting:
+            while next_chunk < len(chunks) and (
+                not waiting or chunks[next_chunk].message_start_time <= waiting[0][0]
+            ):
+                index = chunks[next_chunk]
+                next_chunk += 1
+                if index.message_index_offsets and not wanted & index.message_index_offsets.keys():
+                    continue  # none of the topics in it
+                stream.seek(index.chunk_start_offset + _RECORD_HEAD.size)
+                chunk = Chunk.read(ReadDataStream(stream))
+                for position, record in enumerate(_chunk_records(chunk)):
+                    if isinstance(record, tuple) and record[0] in wanted:
+                        channel_id, _, log_time, _, data = record
+                        heapq.heappush(
+                            waiting, (log_time, index.chunk_start_offset, position, channel_id, data)
+                        )
+            log_time, _, _, channel_id, data = heapq.heappop(waiting)
+            yield log_time, channels[channel_id], data
+
+
+class BagStream:
+    """One pass over the recording at ``path``: iterating yields each message as ``(channel, log time
+    ns, sequence, payload)`` in file order; :attr:`contents` holds the header, schemas, channels and
+    metadata read so far (never the messages) and, once the iteration is over, whether the footer was
+    reached and why not. The file is open from the construction to the end of the iteration.
+
+    Raises
+    ------
+    BagError
+        At construction, if ``path`` is not a recording at all: missing, empty, not an MCAP file.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], validate_crcs: bool = False) -> None:
+        mcap = mcap_file_of(path)
+        size = mcap.stat().st_size
+        if size == 0:
+            raise BagError(f"{str(mcap)!r} is empty (0 bytes): not even an MCAP header was written")
+        self._stream = _open_stream(mcap)
+        self._validate_crcs = validate_crcs
+        self._records = _StreamReader(
+            self._stream, emit_chunks=True, record_size_limit=size, validate_crcs=validate_crcs
+        ).records
+        try:
+            first = next(self._records)
+        except _UNREADABLE as exc:
+            self._stream.close()
+            raise BagError(f"{str(mcap)!r} is not an MCAP file ({exc or type(exc).__name__})") from None
+        if not isinstance(first, Header):
+            self._stream.close()
+            raise BagError(f"{str(mcap)!r} does not start with an MCAP header")
+        self.contents = BagContents(mcap, first.profile, first.library, file_size=size)
+        self.publish_time = 0  #: the publish time of the message last yielded
+
+    def __iter__(self) -> Iterator[tuple[Channel, int, int, bytes]]:
+        try:
+            yield from self._messages()
+        finally:
+            self._stream.close()
+
+    def _messages(self) -> Iterator[tuple[Channel, int, int, bytes]]:
+        """The messages after the header, until the footer or the first unreadable record."""
+        bag, stream = self.contents, self._stream
+        counts, channels = bag.counts, bag.channels
+        read = 0
+        try:
+            for record in self._records:
+                if isinstance(record, Chunk):
+                    inner_records = _chunk_records(record, self._validate_crcs)
+                elif isinstance(record, Message):
+                    m = record
+                    inner_records = [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data)]
+                else:
+                    _note(bag, record)
+                    bag.bytes_read = stream.tell()
+                    continue
+                for inner in inner_records:
+                    if not isinstance(inner, tuple):
+                        _define(bag, inner)
+                        continue
+                    channel_id, sequence, log_time, self.publish_time, data = inner
+                    channel = channels.get(channel_id)
+                    if channel is None:
+                        bag.problem = f"a message of channel {channel_id}, which no channel record defines"
+                        return
+                    counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                    read += 1
+                    yield channel, log_time, sequence, data
+                bag.bytes_read = stream.tell()
+        except _UNREADABLE as exc:
+            if isinstance(exc, EndOfFile):
+                at_end = bag.bytes_read == bag.file_size
+                ending = ": the file ends there" if at_end else ": the rest is a record cut short"
+            else:
+                ending = f", the rest unreadable ({str(exc) or type(exc).__name__})"
+            bag.problem = (
+                f"cut short: no footer or summary; read sequentially, {read} messages up to byte "
+                f"{bag.bytes_read} of {bag.file_size}{ending}"
+            )
+            return
+        _finish(bag, bag.counts_by_channel)
+
+
+def _note(bag: BagContents, record) -> None:
+    """A record outside the messages: a definition, metadata, the statistics, the footer."""
+    if isinstance(record, Schema | Channel):
+        _define(bag, record)
+    elif isinstance(record, Metadata):
+        bag.metadata.setdefault(record.name, []).append(dict(record.metadata))
+    elif isinstance(record, Statistics):
+        bag.counts_by_channel = dict(record.channel_message_counts)
+    elif isinstance(record, Footer):
+        bag.complete = True
 
 
 _SKIPPED_INDEX = MessageIndex(channel_id=0, records=[])
@@ -164,21 +299,21 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publis
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 
 
-def _chunk_bytes(chunk: Chunk) -> bytes:
+def _chunk_bytes(chunk: Chunk, validate_crc: bool) -> bytes:
     """The records of a chunk, decompressed by the ``mcap`` library; a compression it does not know
     is unreadable (the library would take such a chunk as uncompressed)."""
     if chunk.compression not in ("", "zstd", "lz4"):
         raise UnsupportedCompressionError(chunk.compression)
-    data, size = get_chunk_data_stream(chunk)
+    data, size = get_chunk_data_stream(chunk, validate_crc=validate_crc)
     return data.read(size)
 
 
-def _chunk_records(chunk: Chunk) -> list:
+def _chunk_records(chunk: Chunk, validate_crc: bool = False) -> list:
     """The schemas, channels and messages of a chunk, in order: a :class:`Schema` or :class:`Channel`
     record, or a message as ``(channel id, sequence, log time, publish time, payload)``. Raises
     ``ValueError`` for a record that runs past the chunk's end, so that the chunk is taken whole or
     not at all."""
-    data = _chunk_bytes(chunk)
+    data = _chunk_bytes(chunk, validate_crc)
     out: list = []
     pos, end = 0, len(data)
     message, schema, channel = Opcode.MESSAGE, Opcode.SCHEMA, Opcode.CHANNEL
@@ -203,67 +338,6 @@ def _chunk_records(chunk: Chunk) -> list:
                 ) from None
             out.append(record)
     return out
-
-
-def _read_records(bag: BagContents, records, stream, on_message: OnMessage | None) -> None:
-    """Read the records after the header into ``bag`` until the footer or the first unreadable one."""
-    counts_by_channel: dict[int, int] | None = None
-    counts = bag.counts
-    read = 0
-
-    def take(channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes) -> bool:
-        nonlocal read
-        channel = bag.channels.get(channel_id)
-        if channel is None:
-            bag.problem = f"a message of channel {channel_id}, which no channel record defines"
-            return False
-        counts[channel.topic] = counts.get(channel.topic, 0) + 1
-        read += 1
-        if on_message is None:
-            # Message's fields in their declared order: channel_id, log_time, data, publish_time, sequence
-            bag.messages.append((channel, Message(channel_id, log_time, data, publish_time, sequence)))
-        else:
-            try:
-                on_message(bag, channel, log_time, sequence, data)
-            except Exception as exc:
-                raise _CallerError from exc
-        return True
-
-    try:
-        for record in records:
-            if isinstance(record, Chunk):
-                for inner in _chunk_records(record):
-                    if isinstance(inner, tuple):
-                        if not take(*inner):
-                            return
-                    else:
-                        _define(bag, inner)
-            elif isinstance(record, Message):
-                if not take(
-                    record.channel_id, record.sequence, record.log_time, record.publish_time, record.data
-                ):
-                    return
-            elif isinstance(record, Schema | Channel):
-                _define(bag, record)
-            elif isinstance(record, Metadata):
-                bag.metadata.setdefault(record.name, []).append(dict(record.metadata))
-            elif isinstance(record, Statistics):
-                counts_by_channel = dict(record.channel_message_counts)
-            elif isinstance(record, Footer):
-                bag.complete = True
-            bag.bytes_read = stream.tell()
-    except _UNREADABLE as exc:
-        if isinstance(exc, EndOfFile):
-            at_end = bag.bytes_read == bag.file_size
-            ending = ": the file ends there" if at_end else ": the rest is a record cut short"
-        else:
-            ending = f", the rest unreadable ({str(exc) or type(exc).__name__})"
-        bag.problem = (
-            f"cut short: no footer or summary; read sequentially, {read} messages up to byte "
-            f"{bag.bytes_read} of {bag.file_size}{ending}"
-        )
-        return
-    _finish(bag, counts_by_channel)
 
 
 def _define(bag: BagContents, record: Schema | Channel) -> None:
