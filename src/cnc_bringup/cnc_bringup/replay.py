@@ -113,31 +113,30 @@ def read_bag(path: str | os.PathLike[str]) -> Bag:
     """
     file = _mcap_file(Path(path))
     bag = Bag(Path(path), file)
-    read = 0
+    times = bag.times
     try:
         stream = BagStream(file, validate_crcs=True)
         for channel, log_time, _, _ in stream:
-            read += 1
-            topic = bag.topics.get(channel.topic)
-            if topic is None:
-                topic = bag.topics[channel.topic] = _topic_of(channel, stream.contents.schemas, file)
-                bag.times[channel.topic] = (log_time, log_time)
-            topic.count += 1
-            first, last = bag.times[channel.topic]
-            if log_time < first or log_time > last:
-                bag.times[channel.topic] = (min(first, log_time), max(last, log_time))
+            span = times.get(channel.topic)
+            if span is None:
+                times[channel.topic] = (log_time, log_time)
+            elif log_time < span[0] or log_time > span[1]:
+                times[channel.topic] = (min(span[0], log_time), max(span[1], log_time))
     except BagError as exc:
         raise InputError(str(exc)) from None
     except OSError as exc:
         raise InputError(f"{file}: {exc.strerror or exc}") from None
     contents = stream.contents
     if not contents.complete:
+        read = sum(contents.counts.values())
         raise InputError(f"{file}: truncated or damaged after {read} messages: {contents.problem}")
     if contents.profile not in ("ros2", ""):
         raise InputError(f"{file}: an MCAP of profile {contents.profile!r}, not a ROS 2 recording")
-    for channel in contents.channels.values():  # a topic without messages is a topic of the bag all the same
+    for channel in contents.channels.values():  # a topic's first channel (one without messages too)
         if channel.topic not in bag.topics:
             bag.topics[channel.topic] = _topic_of(channel, contents.schemas, file)
+    for name, count in contents.counts.items():
+        bag.topics[name].count = count
     return bag
 
 

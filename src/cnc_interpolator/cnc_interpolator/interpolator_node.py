@@ -150,7 +150,7 @@ class InterpolatorNode(Node):
         the program is abandoned: which ticks hold is the same in every run (module docstring)."""
         take_queued(self._clock_sub)
         if request.data:
-            held = self.stream.program.aborted_at is not None
+            held = self.stream.program.held_from is not None
             response.message = "amplifiers on" + (": the aborted program stays held" if held else "")
         else:
             response.message = self.stream.abort(self._clock_tick)

@@ -47,15 +47,11 @@ def last_tick_allowed(
     return min(clock_tick + lookahead_ticks, max(near, end_tick - 1))
 
 
-def held_from_tick(
-    abort_tick: int, end_tick: int, lookahead_ticks: int, hold_lookahead_ticks: int, next_tick: int = 0
-) -> int:
+def held_from_tick(abort_tick: int, end_tick: int, lookahead_ticks: int, hold_lookahead_ticks: int) -> int:
     """The first tick an abort at clock ``abort_tick`` holds: the first not yet published once the ticks
-    due at that clock went out (``next_tick``: the first not published before it). The engine's
-    emulation of :meth:`ReferenceStream.abort` for a program started at tick 0 that ends at
-    ``end_tick``."""
-    hold = min(lookahead_ticks, hold_lookahead_ticks)
-    return max(next_tick, last_tick_allowed(abort_tick, end_tick, lookahead_ticks, hold) + 1)
+    due at that clock went out. The engine's emulation of :meth:`ReferenceStream.abort` for a program
+    started at tick 0 that ends at ``end_tick``."""
+    return last_tick_allowed(abort_tick, end_tick, lookahead_ticks, hold_lookahead_ticks) + 1
 
 
 class Program:
@@ -79,9 +75,6 @@ class Program:
         self.motion_ticks = (interpolator.motion_start_tick, interpolator.motion_end_tick)
         self.start_tick: int | None = None  #: absolute tick of sample 0; None before the start
         self._rest = [0.0] * len(self.position_m[0])
-        self.aborted_at: int | None = (
-            None  #: the clock tick the program was abandoned at (the amplifiers off)
-        )
         self.held_from: int | None = None  #: from this tick on the reference holds ``_held``, at rest
         self._held: list[float] = self.position_m[0]
 
@@ -155,7 +148,7 @@ class ReferenceStream:
         if end is None or clock_tick >= end or prog.held_from is not None:  # not started, over, or abandoned
             return f"amplifiers off at tick {clock_tick}: no program running, nothing to abort"
         prog._held = prog.reference(clock_tick)[0]
-        prog.aborted_at, prog.held_from = clock_tick, self.next_tick
+        prog.held_from = self.next_tick
         sent = (
             f" (ticks up to {self.next_tick - 1} were out already)" if self.next_tick > clock_tick + 1 else ""
         )

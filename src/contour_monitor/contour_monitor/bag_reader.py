@@ -74,9 +74,7 @@ class BagContents:
     counts: dict[str, int] = field(default_factory=dict)  #: messages read, per topic
     metadata: dict[str, list[dict[str, str]]] = field(default_factory=dict)  #: name -> records, in order
     summary_counts: dict[str, int] | None = None  #: per topic, from the summary's statistics
-    counts_by_channel: dict[int, int] | None = (
-        None  #: the same by channel id, as the statistics record has it
-    )
+    counts_by_channel: dict[int, int] | None = None  #: by channel id, as the statistics record has them
     complete: bool = False  #: the footer was reached
     problem: str | None = None  #: why the file is not complete, one line
     bytes_read: int = 0  #: offset of the end of the last record read whole
@@ -266,7 +264,7 @@ class BagStream:
                 f"{bag.bytes_read} of {bag.file_size}{ending}"
             )
             return
-        _finish(bag, bag.counts_by_channel)
+        _finish(bag)
 
 
 def _note(bag: BagContents, record) -> None:
@@ -347,11 +345,11 @@ def _define(bag: BagContents, record: Schema | Channel) -> None:
         bag.channels[record.id] = record
 
 
-def _finish(bag: BagContents, counts_by_channel: dict[int, int] | None) -> None:
+def _finish(bag: BagContents) -> None:
     """After the last record read: why the file is incomplete, or the summary's counts by topic."""
     if not bag.complete:
         bag.problem = f"cut short: the file ends after {bag.bytes_read} bytes without a footer"
-    elif counts_by_channel is not None:
+    elif bag.counts_by_channel is not None:
         bag.summary_counts = {
-            bag.channels[cid].topic: n for cid, n in counts_by_channel.items() if cid in bag.channels
+            bag.channels[cid].topic: n for cid, n in bag.counts_by_channel.items() if cid in bag.channels
         }

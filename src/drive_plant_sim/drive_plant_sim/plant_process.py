@@ -54,10 +54,8 @@ def run_lockstep(node: PlantNode, loop: LockstepWaitSet | None = None) -> int:
     if loop is None:
         loop = LockstepWaitSet(node, [*node.command_subs, node.progress_sub])
     with loop:
-        loop.spin_until(lambda: node.ready_to_start() or node.fault is not None, None, poll_s=0.02)
-        if node.fault:
+        if not _started(node, loop):
             return EXIT_FAULT
-        node.start()
         while not book.finished:
             if node.tick_held:
                 _wait_for_the_recorder(node, loop)
@@ -70,12 +68,25 @@ def run_lockstep(node: PlantNode, loop: LockstepWaitSet | None = None) -> int:
                 node.set_fault(reason)
                 loop.dispatch(0.2)  # let the diagnostic go out
                 return EXIT_FAULT
-        # Run over: idle (services and parameters still answered) until shut down.
-        while True:
-            loop.dispatch(1.0)
+        _idle(loop)
 
 
-def run_wall_clock(node: PlantNode, start_poll_s: float = 0.02, loop: LockstepWaitSet | None = None) -> int:
+def _started(node: PlantNode, loop: LockstepWaitSet, poll_s: float = 0.02) -> bool:
+    """Wait at the start gate (polled every ``poll_s``) and start the run; False after a fault."""
+    loop.spin_until(lambda: node.ready_to_start() or node.fault is not None, None, poll_s=poll_s)
+    if node.fault:
+        return False
+    node.start()
+    return True
+
+
+def _idle(loop: LockstepWaitSet) -> None:
+    """Run over: services and parameters still answered, until shut down."""
+    while True:
+        loop.dispatch(1.0)
+
+
+def run_wall_clock(node: PlantNode, start_poll_s: float = 0.02) -> int:
     """Wall-clock mode: the start gate polled every ``start_poll_s``, then one tick per sample period on
     a fixed grid of the monotonic clock, each applying the newest commands (a silent servo: hold; the
     watchdog: amplifiers off); returns the exit code.
@@ -86,14 +97,10 @@ def run_wall_clock(node: PlantNode, start_poll_s: float = 0.02, loop: LockstepWa
     recorder the two cores were full, so that 2 276 of the circle's 3 200 ticks missed their command.
     A tick that comes late runs at once; the periods it overran are skipped, as an rcl timer skips them.
     """
-    book, period_ns = node.book, round(node.sample_period_s * 1e9)
-    if loop is None:
-        loop = LockstepWaitSet(node, [*node.command_subs, node.progress_sub])
-    with loop:
-        loop.spin_until(lambda: node.ready_to_start() or node.fault is not None, None, poll_s=start_poll_s)
-        if node.fault:
+    book, period_ns = node.book, node.period_ns
+    with LockstepWaitSet(node, [*node.command_subs, node.progress_sub]) as loop:
+        if not _started(node, loop, start_poll_s):
             return EXIT_FAULT
-        node.start()
         due_ns = time.perf_counter_ns()
         while not book.finished and node.fault is None:
             now_ns = time.perf_counter_ns()
@@ -110,8 +117,7 @@ def run_wall_clock(node: PlantNode, start_poll_s: float = 0.02, loop: LockstepWa
         if node.fault:
             loop.dispatch(0.2)  # the fault's /diagnostics get the time to go out
             return EXIT_FAULT
-        while True:  # run over: idle (services and parameters still answered) until shut down
-            loop.dispatch(1.0)
+        _idle(loop)
 
 
 def _stopped_on_the_wall_clock(node: PlantNode) -> None:
